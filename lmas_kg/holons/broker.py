@@ -1,0 +1,104 @@
+"""Broker holon: configure holons from the schedule in the plan graph (figure 39).
+
+It creates every holon in the execution graph (one SPARQL update), reads each holon's
+local schedule back from the graph, brings the operational holons to their starting
+states (orders INIT -> PLANNABLE -> PLANNED, units, sub-assemblies and parts INIT -> IDLE)
+and asks the clock to wake holons at their planned times.
+"""
+
+from __future__ import annotations
+
+from lmas_kg.holons.bus import PlannedTimeReached
+from lmas_kg.holons.context import (
+    HolonSystem,
+    LocalSchedules,
+    PlannedMove,
+    PlannedOp,
+    PlannedStation,
+    PlannedTransport,
+)
+from lmas_kg.holons.sparql import iri, value
+from lmas_kg.holons.transitions import state_iri
+from lmas_kg.namespaces import HOL
+
+
+def _f(row, name: str) -> float:
+    return float(row[name].value)
+
+
+def read_local_schedules(system: HolonSystem) -> LocalSchedules:
+    local = LocalSchedules()
+    for r in system.select("local_stations"):
+        st = value(r["station"])
+        if st not in local.stations:
+            local.stations[st] = PlannedStation(
+                st, value(r["id"]), value(r["holon"]), value(r["cell"]),
+                _f(r, "setupStart"), _f(r, "ready"), _f(r, "dissolve"),
+            )  # fmt: skip
+            local.station_of_holon[value(r["holon"])] = st
+        local.stations[st].members.append(value(r["unit"]))
+        local.stations[st].member_holons.append(value(r["unitHolon"]))
+        local.unit_holon[value(r["unit"])] = value(r["unitHolon"])
+    for r in system.select("local_operations"):
+        op = PlannedOp(
+            value(r["op"]), value(r["id"]), value(r["station"]), value(r["stationHolon"]),
+            value(r["cell"]), value(r["assembly"]), value(r["sub"]), value(r["subHolon"]),
+            value(r["order"]), value(r["orderHolon"]), _f(r, "start"), _f(r, "end"),
+        )  # fmt: skip
+        local.ops[op.iri] = op
+        local.stations[op.station].ops.append(op.iri)
+        local.assembly_ops.setdefault(op.assembly, []).append(op.iri)
+        assemblies = local.order_assemblies.setdefault(op.order, [])
+        if op.assembly not in assemblies:
+            assemblies.append(op.assembly)
+        local.order_of_holon[op.order_holon] = op.order
+        local.sub_of_holon[op.sub_holon] = op.sub
+    for r in system.select("local_moves"):
+        m = PlannedMove(
+            value(r["move"]), value(r["unit"]), value(r["unitHolon"]), value(r["station"]),
+            value(r["from"]), value(r["to"]), _f(r, "start"), _f(r, "end"),
+        )  # fmt: skip
+        local.moves[m.iri] = m
+        local.unit_moves.setdefault(m.unit, []).append(m.iri)
+        local.stations[m.station].moves.append(m.iri)
+        local.unit_holon[m.unit] = m.unit_holon
+    for r in system.select("local_transports"):
+        t = PlannedTransport(
+            value(r["transport"]), value(r["unit"]), value(r["unitHolon"]), value(r["sub"]),
+            value(r["subHolon"]), value(r["assembly"]), value(r["from"]), value(r["to"]),
+            _f(r, "start"), _f(r, "end"),
+        )  # fmt: skip
+        local.transports[t.iri] = t
+        local.unit_transports.setdefault(t.unit, []).append(t.iri)
+        local.sub_transports.setdefault(t.sub, []).append(t.iri)
+        local.unit_holon[t.unit] = t.unit_holon
+    local.holon_unit = {h: u for u, h in local.unit_holon.items()}
+    return local
+
+
+def configure(system: HolonSystem) -> None:
+    """Create and configure every holon from the plan graph; register planned wake-ups."""
+    system.update("configure_holons")
+    local = system.local = read_local_schedules(system)
+    for kind, cls, steps in (
+        ("order", "OrderHolon", (("PLANNABLE", "init()"), ("PLANNED", "plan(): schedule received"))),
+        ("equipment", "AssemblyEquipmentHolon", (("IDLE", "init()"),)),
+        ("sub-assembly", "SubAssemblyHolon", (("IDLE", "init()"),)),
+        ("part", "PartHolon", (("IDLE", "init()"),)),
+    ):
+        init = iri(state_iri(kind, "INIT"))
+        rows = system.select("holons_in_state", **{"class": iri(HOL + cls), "state": init})
+        for row in rows:
+            for to, cause in steps:
+                system.fire(value(row["holon"]), kind, to, f"broker: {cause}")
+    clock, publish = system.clock, system.bus.publish
+    for op in local.ops.values():
+        clock.at(op.start, publish, PlannedTimeReached("operation", op.iri))
+    for st in local.stations.values():
+        starts = [local.moves[m].start for m in st.moves] or [st.setup_start]
+        clock.at(min(starts), publish, PlannedTimeReached("formation", st.iri))
+        clock.at(st.dissolve, publish, PlannedTimeReached("dissolve", st.iri))
+    for m in local.moves.values():
+        clock.at(m.start, publish, PlannedTimeReached("move", m.iri))
+    for t in local.transports.values():
+        clock.at(t.start, publish, PlannedTimeReached("transport", t.iri))

@@ -1,0 +1,147 @@
+"""What every rule module shares: the store, the bus, the clock, the physical world, the
+transition writer and the local schedules the broker handed out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+from lmas_kg.holons.bus import MessageBus
+from lmas_kg.holons.sparql import render
+from lmas_kg.holons.transitions import Effect, TransitionWriter
+from lmas_kg.store import KnowledgeStore, Row
+
+if TYPE_CHECKING:
+    from lmas_kg.simulation.clock import Clock
+
+
+class PhysicalWorld(Protocol):
+    """The physical side the holons command (lmas_kg.simulation.physics.World)."""
+
+    def process(self, op: str) -> None: ...
+    def setup(self, station: str) -> None: ...
+    def move(self, move: str) -> None: ...
+    def transport(self, transport: str) -> None: ...
+    def travel_empty(self, unit: str, from_cell: str, to_cell: str) -> None: ...
+    def hold(self, op: str) -> bool: ...
+    def release(self, op: str) -> bool: ...
+
+
+@dataclass
+class PlannedOp:
+    iri: str
+    id: str
+    station: str
+    station_holon: str
+    cell: str
+    assembly: str
+    sub: str
+    sub_holon: str
+    order: str
+    order_holon: str
+    start: float
+    end: float
+
+
+@dataclass
+class PlannedStation:
+    iri: str
+    id: str
+    holon: str
+    cell: str
+    setup_start: float
+    ready: float
+    dissolve: float
+    members: list[str] = field(default_factory=list)  # unit IRIs
+    member_holons: list[str] = field(default_factory=list)
+    moves: list[str] = field(default_factory=list)
+    ops: list[str] = field(default_factory=list)
+
+
+@dataclass
+class PlannedMove:
+    iri: str
+    unit: str
+    unit_holon: str
+    station: str
+    from_cell: str
+    to_cell: str
+    start: float
+    end: float
+
+
+@dataclass
+class PlannedTransport:
+    iri: str
+    unit: str
+    unit_holon: str
+    sub: str
+    sub_holon: str
+    assembly: str
+    from_cell: str
+    to_cell: str
+    start: float
+    end: float
+
+
+@dataclass
+class LocalSchedules:
+    """The broker's distribution of the plan: each holon's own part of it (figure 39)."""
+
+    ops: dict[str, PlannedOp] = field(default_factory=dict)
+    stations: dict[str, PlannedStation] = field(default_factory=dict)
+    moves: dict[str, PlannedMove] = field(default_factory=dict)
+    transports: dict[str, PlannedTransport] = field(default_factory=dict)
+    assembly_ops: dict[str, list[str]] = field(default_factory=dict)
+    order_assemblies: dict[str, list[str]] = field(default_factory=dict)
+    unit_moves: dict[str, list[str]] = field(default_factory=dict)
+    unit_transports: dict[str, list[str]] = field(default_factory=dict)
+    sub_transports: dict[str, list[str]] = field(default_factory=dict)
+    unit_holon: dict[str, str] = field(default_factory=dict)
+    holon_unit: dict[str, str] = field(default_factory=dict)
+    station_of_holon: dict[str, str] = field(default_factory=dict)
+    order_of_holon: dict[str, str] = field(default_factory=dict)
+    sub_of_holon: dict[str, str] = field(default_factory=dict)
+
+
+class HolonSystem:
+    def __init__(self, store: KnowledgeStore, clock: Clock, world: PhysicalWorld) -> None:
+        self.store = store
+        self.clock = clock
+        self.world = world
+        self.bus = MessageBus()
+        self.writer = TransitionWriter(store, self.bus, lambda: clock.now)
+        self.local = LocalSchedules()
+        self.started: set[str] = set()  # activities whose start was written
+        self.waiting_arrivals: dict[str, list[str]] = {}  # cell -> moves waiting to enter it
+        self.queries = 0
+
+    @property
+    def now(self) -> float:
+        return self.clock.now
+
+    def select(self, name: str, **params: str) -> list[Row]:
+        self.queries += 1
+        return self.store.select(render(name, **params))
+
+    def ask(self, name: str, **params: str) -> bool:
+        self.queries += 1
+        return self.store.ask(render(name, **params))
+
+    def update(self, name: str, **params: str) -> None:
+        self.store.update(render(name, **params))
+
+    def fire(
+        self,
+        holon: str,
+        kind: str,
+        to: str,
+        cause: str,
+        *,
+        expected: str | None = None,
+        effects: tuple[Effect, ...] | list[Effect] = (),
+    ) -> str:
+        return self.writer.fire(holon, kind, to, cause, expected=expected, effects=effects)
+
+    def subscribe(self, event_type: type, handler: Any) -> None:
+        self.bus.subscribe(event_type, handler)

@@ -1,0 +1,99 @@
+"""The single place that writes a state transition of a holon.
+
+One SPARQL update per transition (`queries/holons/transition.rq`): it moves
+`hol:hasState` and inserts the `hol:StateTransitionEvent`, guarded by the ontology's
+`hol:allowsTransitionTo`, so an illegal transition changes nothing; the writer then reads
+the event back and raises `IllegalTransition` if it is not there. A rule may attach
+effects (further parameterised updates, e.g. the executed start of an operation) that run
+in the same request, are guarded by the event's existence, and so apply only with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+from lmas_kg import namespaces as ns
+from lmas_kg.holons.bus import MessageBus, StateChanged
+from lmas_kg.holons.sparql import dbl, integer, iri, render, text
+from lmas_kg.store import KnowledgeStore
+
+#: holon kind -> the prefix of its states' local names in HOLLONTO
+STATE_PREFIX = {
+    "order": "Order",
+    "station": "Station",
+    "equipment": "Equipment",
+    "sub-assembly": "SubAssembly",
+    "part": "Part",
+}
+
+Effect = tuple[str, dict[str, str]]
+
+
+def state_iri(kind: str, name: str) -> str:
+    """`state_iri("station", "IDLE")` is `hol:Station_IDLE`."""
+    return f"{ns.HOL}{STATE_PREFIX[kind]}_{name}"
+
+
+def state_name(state: str) -> str:
+    """`hol:Station_IDLE` -> `IDLE`."""
+    return state.rsplit("#", 1)[-1].split("_", 1)[1]
+
+
+class IllegalTransition(RuntimeError):
+    """The ontology's state model does not allow the transition; nothing was written."""
+
+
+class TransitionWriter:
+    def __init__(self, store: KnowledgeStore, bus: MessageBus, now: Callable[[], float]):
+        self.store = store
+        self.bus = bus
+        self.now = now
+        self.count = 0
+        self.current: dict[str, str] = {}  # holon -> state, as this writer last wrote it
+
+    def reset(self) -> None:
+        self.count = 0
+        self.current.clear()
+
+    def fire(
+        self,
+        holon: str,
+        kind: str,
+        to: str,
+        cause: str,
+        *,
+        expected: str | None = None,
+        effects: Iterable[Effect] = (),
+    ) -> str:
+        """Move `holon` to state `to` (a state name, e.g. "IDLE"); return the event IRI."""
+        seq = self.count + 1
+        event = ns.instance_iri("event", str(seq))
+        t = dbl(self.now())
+        params = {
+            "holon": iri(holon),
+            "to": iri(state_iri(kind, to)),
+            "event": iri(event),
+            "t": t,
+            "cause": text(cause),
+            "seq": integer(seq),
+        }
+        if expected is not None:
+            params["from"] = iri(state_iri(kind, expected))
+        parts = [render("transition", **params)]
+        for name, extra in effects:
+            parts.append(render(name, event=iri(event), t=t, **extra))
+        self.store.update("\n;\n".join(parts))
+        rows = self.store.select(render("transition_applied_from", event=iri(event)))
+        if not rows:
+            current = self.store.select(render("holon_state", holon=iri(holon)))
+            have = current[0]["state"].value if current else "no state"
+            raise IllegalTransition(
+                f"{holon}: {have} -> {state_iri(kind, to)} is not allowed"
+                + (f" (expected {expected})" if expected else "")
+            )
+        self.count = seq
+        from_state = rows[0]["from"].value
+        to_state = state_iri(kind, to)
+        self.current[holon] = to_state
+        self.bus.publish(StateChanged(holon, kind, from_state, to_state, self.now()))
+        return event

@@ -1,0 +1,151 @@
+"""Cases and orders into the knowledge graph, and the knowledge graph back out as files.
+
+Nothing reaches the store unless everything passed validation: a rejected case or order
+raises `InvalidInput` with every violation and leaves the store exactly as it was. What
+is accepted is written in one transaction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import pyoxigraph as ox
+
+from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import json_shape, mapping
+from lmas_kg.knowledge.case import AssemblyInstance, Case, Orders
+from lmas_kg.knowledge.validation import check_case, check_case_dir
+from lmas_kg.knowledge.violations import InvalidInput, Violation
+from lmas_kg.resources import query
+from lmas_kg.store import KnowledgeStore
+
+ORDERS_FILE = "customer_order.json"
+_ORDER_POINTER = re.compile(r"^/orders/(\d+)(/.*)?$")
+
+
+def load_case(store: KnowledgeStore, case: Path | str | Mapping[str, Any] | Case) -> Case:
+    """Validate a case (a folder, the seven files keyed by name, or a `Case`) and make it the
+    content of the knowledge graph, replacing what was there, in one transaction."""
+    if isinstance(case, Path | str):
+        outcome = check_case_dir(case)
+    elif isinstance(case, Case):
+        outcome = check_case(case.to_json_files(), source=case.name)
+    else:
+        outcome = check_case(case)
+    if not outcome.valid or outcome.case is None or outcome.mapped is None:
+        raise InvalidInput(outcome.violations)
+    store.replace_graph(ns.KNOWLEDGE_GRAPH, outcome.mapped.triples)
+    return outcome.case
+
+
+def read_case(store: KnowledgeStore, *, name: str = "case") -> Case:
+    """The case the knowledge graph holds (`LookupError` when none is loaded)."""
+    return mapping.read_case(store, name=name)
+
+
+def export_case(store: KnowledgeStore, out_dir: Path | str) -> Case:
+    """Write the knowledge graph as the seven files of a case folder."""
+    case = read_case(store)
+    case.write(Path(out_dir))
+    return case
+
+
+def submit_orders(store: KnowledgeStore, customer_order: Any) -> list[AssemblyInstance]:
+    """Add the orders of a customer_order.json content (parsed, or its text) to the stored
+    case, with the assemblies they derive numbered after the stored ones, in one
+    transaction. An `optimization` object in the content replaces the stored settings.
+    Returns the new assemblies; raises `InvalidInput` (storing nothing) when an order is
+    malformed, names what the stored case lacks, or reuses a stored order's id."""
+    content = customer_order
+    if isinstance(content, str | bytes):
+        content, syntax = json_shape.parse_json(ORDERS_FILE, content)
+        if syntax:
+            raise InvalidInput(syntax)
+    violations = json_shape.check_file(ORDERS_FILE, content)
+    if violations:
+        raise InvalidInput(violations)
+    new = Orders.from_json(content)
+
+    with store.write_lock:
+        try:
+            stored = read_case(store)
+        except LookupError:
+            raise InvalidInput(
+                [Violation(ORDERS_FILE, "/", "case-loaded", "No case is loaded to take orders.")]
+            ) from None
+        n_stored = len(stored.orders.orders)
+        known = {o.id for o in stored.orders.orders}
+        violations = [
+            Violation(
+                ORDERS_FILE,
+                f"/orders/{i}/id",
+                "order-id-new",
+                f"An order {order.id!r} is already stored; give the new order another id.",
+            )
+            for i, order in enumerate(new.orders)
+            if order.id in known
+        ]
+        fresh = [i for i, order in enumerate(new.orders) if order.id not in known]
+        replaces_settings = "optimization" in content
+        merged = dataclasses.replace(
+            stored,
+            orders=Orders(
+                stored.orders.orders + tuple(new.orders[i] for i in fresh),
+                new.optimization if replaces_settings else stored.orders.optimization,
+                stored.orders.extra | new.extra,
+            ),
+        )
+        outcome = check_case(merged.to_json_files(), source=stored.name)
+        violations += [_relative_to_new(v, n_stored, fresh) for v in outcome.violations]
+        if violations:
+            raise InvalidInput(violations)
+
+        next_order, next_assembly = _next_numbers(store)
+        triples, created = mapping.orders_to_triples(
+            merged, new.orders, first_order_index=next_order, first_assembly=next_assembly
+        )
+        graph = f"<{ns.KNOWLEDGE_GRAPH}>"
+        parts = []
+        if replaces_settings or new.extra:
+            for subject in (
+                mapping.node(mapping.OPTIMIZATION, mapping.OPTIMIZATION_ID),
+                mapping.node(mapping.INPUT_FILE, ORDERS_FILE),
+            ):
+                parts.append(f"DELETE WHERE {{ GRAPH {graph} {{ {subject} ?p ?o }} }}")
+            triples += mapping.optimization_triples(merged.orders)
+        parts.append(f"INSERT DATA {{ GRAPH {graph} {{ {_ntriples(triples)} }} }}")
+        store.update(" ;\n".join(parts))
+    return created
+
+
+def _relative_to_new(v: Violation, n_stored: int, fresh: list[int]) -> Violation:
+    """A merged-case violation told in terms of the submitted file's order positions
+    (`fresh[k]` is the submitted position of the k-th order appended to the stored ones)."""
+    match = _ORDER_POINTER.match(v.location)
+    if v.file != ORDERS_FILE or match is None or int(match.group(1)) < n_stored:
+        return v
+    where = f"/orders/{fresh[int(match.group(1)) - n_stored]}{match.group(2) or ''}"
+    return dataclasses.replace(v, location=where)
+
+
+def _next_numbers(store: KnowledgeStore) -> tuple[int, int]:
+    """The next order position and the next assembly number `n` of `AH-<n>`."""
+    kg = ox.NamedNode(ns.KNOWLEDGE_GRAPH)
+    positions = [
+        int(s["index"].value)
+        for s in store.raw_query(query("knowledge/orders.rq"), default_graph=kg)
+    ]
+    numbers = []
+    for s in store.raw_query(query("knowledge/assembly_numbers.rq"), default_graph=kg):
+        match = re.fullmatch(r"AH-(\d+)", s["id"].value)
+        if match:
+            numbers.append(int(match.group(1)))
+    return max(positions, default=-1) + 1, max(numbers, default=-1) + 1
+
+
+def _ntriples(triples: list[ox.Triple]) -> str:
+    return " .\n".join(f"{t.subject} {t.predicate} {t.object}" for t in triples)

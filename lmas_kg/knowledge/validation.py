@@ -1,0 +1,269 @@
+"""Is a case fit to enter the knowledge graph? JSON shape first, then the SHACL shapes.
+
+`validate_files` and `validate_case_dir` answer with every violation at once (an empty
+list means valid). The JSON shape of each file is checked first (`json_shape`); when any
+file is malformed the SHACL stage is skipped, since the case cannot be mapped to RDF.
+Otherwise the case is mapped (`mapping.map_case`) and pyshacl runs the shapes of
+`shapes/` over the mapped case plus Holontology (loaded once), without inference. Each
+SHACL result is told back as a file, a JSON pointer, the shape's rule id
+(its `dcterms:identifier`) and its message.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache, lru_cache
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote
+
+import pyoxigraph as ox
+import pyshacl
+import rdflib
+from rdflib.namespace import DCTERMS, RDF, SH
+from rdflib.plugins.sparql import prepareQuery
+
+from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import json_shape
+from lmas_kg.knowledge.case import FILES, Case
+from lmas_kg.knowledge.mapping import MappedCase, map_case
+from lmas_kg.knowledge.violations import Violation
+from lmas_kg.resources import knowledge_dir
+
+#: Rules whose violation belongs to a file as a whole rather than to the focus node.
+_RULE_FILES = {"transporter-present": "assembly_equipment.json"}
+
+_ID_IRI = re.compile(re.escape(ns.ID) + r"([a-z-]+)/([^\s,;:)\]]+)")
+
+
+@dataclass
+class Outcome:
+    """What validation found: the violations, and for a valid case the case and its triples."""
+
+    violations: list[Violation]
+    case: Case | None = None
+    mapped: MappedCase | None = field(default=None, repr=False)
+
+    @property
+    def valid(self) -> bool:
+        return not self.violations
+
+
+def validate_files(files: Mapping[str, Any], *, source: str = "case") -> list[Violation]:
+    """Every violation of a case given as its seven files (parsed JSON or raw text/bytes),
+    keyed by file name; `source` names the case."""
+    return check_case(files, source=source).violations
+
+
+def validate_case_dir(path: Path | str) -> list[Violation]:
+    """Every violation of the case in a folder (a missing folder or file is one too)."""
+    return check_case_dir(path).violations
+
+
+def check_case_dir(path: Path | str) -> Outcome:
+    folder = Path(path)
+    if not folder.is_dir():
+        return Outcome(
+            [Violation(str(folder), "/", "case-folder-missing", f"There is no folder {folder}.")]
+        )
+    files: dict[str, Any] = {}
+    unreadable: list[Violation] = []
+    for name in FILES:
+        file = folder / name
+        if not file.is_file():
+            continue
+        try:
+            files[name] = file.read_bytes()
+        except OSError as exc:
+            unreadable.append(
+                Violation(name, "/", "file-unreadable", f"The file cannot be read: {exc}.")
+            )
+    outcome = check_case(files, source=folder.name)
+    if unreadable:  # reported instead of "missing"
+        names = {v.file for v in unreadable}
+        outcome.violations = unreadable + [
+            v for v in outcome.violations if not (v.rule == "file-missing" and v.file in names)
+        ]
+        outcome.case = outcome.mapped = None
+    return outcome
+
+
+def check_case(files: Mapping[str, Any], *, source: str = "case") -> Outcome:
+    """Validate a case: shape of each file, then (when all are well-formed) SHACL."""
+    parsed: dict[str, Any] = {}
+    violations: list[Violation] = []
+    for name in FILES:
+        if name not in files:
+            violations.append(json_shape.missing_file(name))
+            continue
+        content = files[name]
+        if isinstance(content, str | bytes):
+            content, syntax = json_shape.parse_json(name, content)
+            if syntax:
+                violations.extend(syntax)
+                continue
+        violations.extend(json_shape.check_file(name, content))
+        parsed[name] = content
+    if violations:
+        return Outcome(violations)
+    case = Case.from_json_files(parsed, name=source)
+    mapped = map_case(case)
+    violations = shacl_violations(mapped)
+    return Outcome(violations, case if not violations else None, mapped)
+
+
+# -- SHACL ---------------------------------------------------------------------------
+
+
+@cache
+def ontology_graph() -> rdflib.Graph:
+    """Holontology as an rdflib graph, parsed once per process."""
+    graph = rdflib.Graph()
+    folder = knowledge_dir("holontology")
+    for file in sorted(folder.glob("*.ttl")):
+        graph.parse(file, format="turtle")
+    return graph
+
+
+@cache
+def shapes_graph() -> rdflib.Graph:
+    """The SHACL shapes of `shapes/`, parsed once per process."""
+    graph = rdflib.Graph()
+    for file in sorted(knowledge_dir("shapes").glob("*.ttl")):
+        graph.parse(file, format="turtle")
+    return graph
+
+
+def _to_rdflib(term: ox.NamedNode | ox.BlankNode | ox.Literal) -> rdflib.term.Node:
+    if isinstance(term, ox.NamedNode):
+        return rdflib.URIRef(term.value)
+    if isinstance(term, ox.BlankNode):
+        return rdflib.BNode(term.value)
+    if term.language:
+        return rdflib.Literal(term.value, lang=term.language)
+    return rdflib.Literal(term.value, datatype=rdflib.URIRef(term.datatype.value))
+
+
+@lru_cache(maxsize=256)
+def _prepared(text: str) -> Any:
+    return prepareQuery(text)
+
+
+class _DataGraph(rdflib.Graph):
+    """An rdflib graph that parses each distinct SPARQL text once.
+
+    pyshacl runs a SPARQL-based constraint once per focus node, and rdflib would parse
+    the same text every time; parsing, not evaluating, dominated validation time.
+    """
+
+    def query(self, query_object: Any, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+        if isinstance(query_object, str) and not kwargs.get("initNs"):
+            query_object = _prepared(query_object)
+        return super().query(query_object, *args, **kwargs)
+
+
+def data_graph(triples: list[ox.Triple]) -> rdflib.Graph:
+    """An rdflib graph of `triples` plus Holontology."""
+    graph = _DataGraph()
+    graph += ontology_graph()
+    graph.addN(
+        (_to_rdflib(t.subject), _to_rdflib(t.predicate), _to_rdflib(t.object), graph)
+        for t in triples
+    )
+    return graph
+
+
+def shacl_violations(mapped: MappedCase) -> list[Violation]:
+    """Run the shapes over a mapped case and tell each result in terms of the files."""
+    shapes = shapes_graph()
+    conforms, report, _ = pyshacl.validate(
+        data_graph(mapped.triples),
+        shacl_graph=shapes,
+        inference="none",
+        inplace=True,
+        abort_on_first=False,
+        allow_warnings=True,
+        meta_shacl=False,
+        advanced=True,
+    )
+    if conforms:
+        return []
+    out: set[Violation] = set()
+    for result in report.subjects(RDF.type, SH.ValidationResult):
+        out.update(_violations_of(report, result, shapes, mapped))
+    order = {name: i for i, name in enumerate(FILES)}
+    return sorted(
+        out, key=lambda v: (order.get(v.file, len(order)), _pointer_key(v.location), v.rule)
+    )
+
+
+def _pointer_key(location: str) -> tuple[tuple[int, int, str], ...]:
+    return tuple(
+        (0, int(tok), "") if tok.isdigit() else (1, 0, tok) for tok in location.split("/") if tok
+    )
+
+
+def _violations_of(
+    report: rdflib.Graph, result: rdflib.term.Node, shapes: rdflib.Graph, mapped: MappedCase
+) -> list[Violation]:
+    focus = report.value(result, SH.focusNode)
+    path = report.value(result, SH.resultPath)
+    value = report.value(result, SH.value)
+    shape = report.value(result, SH.sourceShape)
+    rule = str(shapes.value(shape, DCTERMS.identifier) or "shacl")
+    message = str(report.value(result, SH.resultMessage) or "The input breaks a rule.")
+    message = _readable(message, focus, value)
+    focus_iri = str(focus)
+    path_iri = str(path) if isinstance(path, rdflib.URIRef) else None
+    value_text = None if value is None else str(value)
+
+    if rule in _RULE_FILES:
+        return [Violation(_RULE_FILES[rule], "/", rule, message)]
+    if focus_iri in mapped.cell_references and path_iri is None:
+        return [
+            Violation(file, where, rule, message)
+            for file, where in mapped.cell_references[focus_iri]
+        ]
+    located = mapped.locate(focus_iri, path_iri, value_text)
+    if located is None:
+        return [
+            Violation("knowledge graph", _readable(f"<{focus_iri}>", focus, None), rule, message)
+        ]
+    return [Violation(located[0], located[1], rule, message)]
+
+
+def _readable(message: str, focus: Any, value: Any) -> str:
+    """Fill in `{$this}` / `{?value}` and write instance IRIs as the ids of the files."""
+    if focus is not None:
+        message = message.replace("{$this}", str(focus))
+    if value is not None:
+        message = message.replace("{?value}", str(value))
+
+    def show(match: re.Match[str]) -> str:
+        kind, ident = match.group(1), unquote(match.group(2))
+        if kind == "cell":
+            row, _, col = ident.rpartition("_")
+            return f"[{row}, {col}]"
+        return repr(ident)
+
+    return _ID_IRI.sub(show, message).replace("<'", "'").replace("'>", "'")
+
+
+# -- the CLI -------------------------------------------------------------------------
+
+
+def run_validate(case_dir: Path | str) -> int:
+    """`lmas validate CASE_DIR`: print the verdict; 0 when valid, 1 with the violations."""
+    outcome = check_case_dir(case_dir)
+    if outcome.valid:
+        n = len(outcome.mapped.triples) if outcome.mapped is not None else 0
+        print(f"✓ {case_dir}: valid ({n} triples)")
+        return 0
+    n = len(outcome.violations)
+    print(f"✗ {case_dir}: {n} violation{'s' if n != 1 else ''}", file=sys.stderr)
+    for v in outcome.violations:
+        print(str(v))
+    return 1

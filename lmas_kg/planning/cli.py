@@ -1,0 +1,69 @@
+"""`lmas plan`: load and validate a case into a store, plan it, store and write the schedule."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lmas_kg.planning.progress import Progress
+from lmas_kg.planning.schedule import Schedule
+
+
+def _progress_line(p: Progress) -> None:
+    incumbent = "-" if p.incumbent_s is None else f"{p.incumbent_s:.1f} s"
+    bound = "-" if p.bound_s is None else f"{p.bound_s:.1f} s"
+    gap = "-" if p.gap is None else f"{100 * p.gap:.2f} %"
+    line = f"  {p.elapsed_s:6.1f} s  incumbent {incumbent}  bound {bound}  gap {gap}"
+    print("\r" + line.ljust(78), end="", file=sys.stderr, flush=True)
+
+
+def summary(schedule: Schedule) -> str:
+    if schedule.makespan_s is None:
+        return f"{schedule.case}: {schedule.status}"
+    gap = "-" if schedule.gap is None else f"{100 * schedule.gap:.2f} %"
+    return (
+        f"{schedule.case}: {schedule.status}, makespan {schedule.makespan_s:.1f} s, "
+        f"lower bound {schedule.lower_bound_s:.1f} s, gap {gap}, "
+        f"{len(schedule.stations)} stations, {len(schedule.operations)} operations, "
+        f"{len(schedule.transports)} transports, solved in {schedule.solve_time_s:.1f} s"
+    )
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from lmas_kg.knowledge.loading import load_case
+    from lmas_kg.knowledge.mapping import read_case
+    from lmas_kg.knowledge.violations import InvalidInput
+    from lmas_kg.planning.history import save_history
+    from lmas_kg.planning.plan_graph import read_schedule, store_schedule
+    from lmas_kg.planning.problem import PlanningProblem
+    from lmas_kg.planning.scheduler import plan
+    from lmas_kg.store import KnowledgeStore
+
+    case_dir = Path(args.case_dir)
+    store = KnowledgeStore()
+    try:
+        load_case(store, case_dir)
+    except InvalidInput as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    case = read_case(store)
+    limit = args.time_limit or case.orders.optimization.time_limit_s
+    progress = None if args.quiet else _progress_line
+    schedule = plan(case, time_limit_s=limit, threads=args.threads, progress=progress)
+    if progress is not None:
+        print(file=sys.stderr)
+    store_schedule(store, schedule)
+    stored = read_schedule(store)
+    assert stored is not None
+    if args.output:
+        stored.write(Path(args.output))
+    if args.history:
+        folder = save_history(Path(args.history), case, PlanningProblem.from_case(case), stored)
+        print(f"history: {folder}")
+    print(summary(stored))
+    if schedule.status == "infeasible":
+        for reason in schedule.extra.get("reasons", []):
+            print(f"  {reason}", file=sys.stderr)
+        return 1
+    return 0

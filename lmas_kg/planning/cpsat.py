@@ -1,0 +1,1409 @@
+"""CP-SAT search for the LMAS planning problem (docs/planning.md, "The CP-SAT model").
+
+Pipeline, all in integer ticks (`problem.TICKS_PER_S`):
+1. `Instance`: the problem in ticks, the cluster of candidate cells near the resource area,
+   and the travel allowances (the longest trip a unit / an empty transporter can need
+   between two places the plan can use).
+2. `greedy`: a Giffler-Thompson list scheduler that forms, uses and dissolves stations;
+   its schedule is valid and is the hint for CP-SAT (first solution in well under a second).
+3. `CpModel`: a pool of optional station slots (type fixed, cell chosen among the
+   cluster), operations assigned to slots with exact processing times, per-assembly
+   circuits over the precedence DAG (any topological order), exact transport times
+   between the chosen cells, equipment types as cumulative resources over the slots'
+   lifetimes widened by the travel allowance, transporters likewise, one station per
+   cell at a time, order release times; objective makespan.
+4. `realise`: concrete units and transporters by interval colouring (always succeeds
+   thanks to the allowances), equipment moves and transports with exact times.
+5. `tighten`: with the unit sequences fixed, a second CP-SAT model replaces the
+   allowances by the exact travel between consecutive stations of each unit.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from ortools.sat.python import cp_model
+
+from lmas_kg.knowledge.case import Cell
+from lmas_kg.planning.problem import (
+    TICKS_PER_S,
+    Operation,
+    PlanningProblem,
+    seconds,
+    ticks,
+)
+from lmas_kg.planning.progress import ProgressTracker
+from lmas_kg.planning.schedule import (
+    PlannedMove,
+    PlannedOperation,
+    PlannedStation,
+    PlannedTransport,
+    Schedule,
+)
+
+BOUND_CALLBACK = False
+
+# --------------------------------------------------------------------------- instance
+
+
+@dataclass
+class Instance:
+    """The problem in integer ticks plus the geometry the engines share."""
+
+    problem: PlanningProblem
+    cluster: list[Cell]
+    unit_delta: dict[str, int]  # equipment type -> allowance (ticks)
+    transporter_delta: int
+    transport_ticks: list[int]  # by Manhattan cell distance
+    p: dict[str, dict[str, int]]  # op -> kind -> processing ticks
+    release: dict[str, int]
+    setup: dict[str, int]
+    now: int
+    capacity: dict[str, int]  # equipment type -> units available to new stations
+    concurrency: int  # upper bound on stations alive at once
+
+    @classmethod
+    def build(cls, problem: PlanningProblem, cluster_extra: int = 2) -> Instance:
+        kinds = problem.buildable_kinds
+        cap = dict(problem.unit_count)
+        conc = len(problem.allowed_cells)
+        common = set.intersection(*[{e for e, _ in k.needs} for k in kinds]) if kinds else set()
+        for e in common:
+            need = min(n for k in kinds for ee, n in k.needs if ee == e)
+            conc = min(conc, cap.get(e, 0) // max(need, 1))
+        if not common:
+            conc = min(conc, max(1, len(kinds)) * 2)
+        conc = max(conc, 1)
+        n_cells = min(len(problem.allowed_cells), conc + cluster_extra)
+        cluster = problem.cells_by_nearness()[:n_cells]
+        state = problem.state
+        frozen_cells = [s.cell for s in state.stations.values()]
+        # unit allowances: from any place a unit can be to any cluster cell
+        unit_delta: dict[str, int] = {}
+        speeds: dict[str, float] = {}
+        sources: dict[str, set[Cell]] = {}
+        for u in problem.units:
+            speeds[u.equipment_type] = min(speeds.get(u.equipment_type, math.inf), u.speed_m_s)
+            sources.setdefault(u.equipment_type, set()).add(u.cell)
+        for e, v in speeds.items():
+            src = set(cluster) | set(frozen_cells) | sources[e] | {problem.resource_area}
+            unit_delta[e] = max(problem.travel_ticks(v, a, b) for a in src for b in cluster)
+        places = set(cluster) | set(frozen_cells) | {t.cell for t in problem.transporters}
+        if problem.transporters:
+            vt = min(t.speed_m_s for t in problem.transporters)
+            tdelta = max(problem.travel_ticks(vt, a, b) for a in places for b in places)
+            dmax = problem.rows + problem.cols
+            tt = [ticks(d * problem.cell_size_m / vt) for d in range(dmax + 1)]
+        else:
+            tdelta = 0
+            tt = [0]
+        p = {
+            o.id: {k: ticks(t) for k, t in problem.options(o)} for o in problem.operations
+        }
+        return cls(
+            problem=problem,
+            cluster=cluster,
+            unit_delta=unit_delta,
+            transporter_delta=tdelta,
+            transport_ticks=tt,
+            p=p,
+            release={o.id: ticks(o.release_s) for o in problem.operations},
+            setup={k.id: ticks(k.setup_s) for k in problem.station_kinds},
+            now=ticks(state.now_s),
+            capacity=cap,
+            concurrency=conc,
+        )
+
+    def tt(self, a: Cell | None, b: Cell) -> int:
+        if a is None or a == b:
+            return 0
+        return self.transport_ticks[self.problem.cells_apart(a, b)]
+
+
+# --------------------------------------------------------------------------- solution
+
+
+@dataclass
+class Station:
+    """A station in a solution (ticks)."""
+
+    kind: str
+    cell: Cell
+    setup: int
+    dissolve: int
+    frozen_id: str | None = None
+    units: tuple[str, ...] = ()  # only known for frozen stations before realisation
+
+
+@dataclass
+class Solution:
+    """A plan in ticks: what the engines exchange; `realise` turns it into a Schedule."""
+
+    stations: list[Station]
+    op_station: dict[str, int]
+    op_start: dict[str, int]
+    sequence: dict[str, list[str]]  # assembly -> its operations in execution order
+    transport_start: dict[str, int]  # destination op -> transport start tick
+    makespan: int = 0
+
+    def finish(self, inst: Instance) -> None:
+        self.makespan = max(
+            (self.op_start[o] + self.op_p(inst, o) for o in self.op_start), default=0
+        )
+
+    def op_p(self, inst: Instance, op: str) -> int:
+        if op in inst.problem.frozen:
+            f = inst.problem.frozen[op]
+            return ticks(f.end_s) - ticks(f.start_s, up=False)
+        return inst.p[op][self.stations[self.op_station[op]].kind]
+
+
+# --------------------------------------------------------------------------- greedy
+
+
+@dataclass
+class _GStation:
+    kind: str
+    cell: Cell
+    setup: int
+    ready: int
+    free_at: int
+    accepts: bool = True
+    dissolve: int | None = None  # set when dissolved
+    frozen_id: str | None = None
+    units: list[str] = field(default_factory=list)
+
+
+def greedy(inst: Instance, rng: random.Random | None = None, noise: float = 0.0) -> Solution | None:
+    """Giffler-Thompson list scheduling with most-work-remaining priority.
+
+    Forms a station when no standing one of a capable type is better, taking units from
+    the free pool or dissolving the standing stations that free them earliest. The result
+    respects the CP model's allowances, so it is a valid hint.
+    """
+    prob = inst.problem
+    state = prob.state
+    frozen = prob.frozen
+    stations: list[_GStation] = []
+    unit_type = {u.id: u.equipment_type for u in prob.units}
+    unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
+    unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
+    sid_of: dict[str, int] = {}
+    for fs in state.stations.values():
+        idx = len(stations)
+        sid_of[fs.id] = idx
+        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
+        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
+        g = _GStation(
+            fs.station_type,
+            fs.cell,
+            ticks(fs.setup_start_s, up=False),
+            ticks(fs.ready_s),
+            free_at,
+            accepts=fs.accepts_new_work and fs.dissolve_s is None,
+            frozen_id=fs.id,
+            units=[u for u in fs.equipment if u in unit_type],
+        )
+        if fs.dissolve_s is not None:
+            g.dissolve = ticks(fs.dissolve_s)
+        elif not fs.accepts_new_work:
+            g.dissolve = free_at
+        stations.append(g)
+        for u in g.units:
+            if g.dissolve is None:
+                unit_holder[u] = idx
+            else:
+                unit_avail[u] = max(unit_avail[u], g.dissolve)
+    cell_free = {c: 0 for c in inst.cluster}
+    for g in stations:
+        if g.dissolve is not None:
+            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
+    tr_delta = inst.transporter_delta
+
+    op_station: dict[str, int] = {}
+    op_start: dict[str, int] = {}
+    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
+    transport_start: dict[str, int] = {}
+    asm_free: dict[str, int] = {}
+    asm_cell: dict[str, Cell | None] = {}
+    done: set[str] = set()
+    remaining: dict[str, int] = {}
+    for a in prob.assemblies:
+        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
+        for f in fr:
+            op_station[f.id] = sid_of[f.station]
+            op_start[f.id] = ticks(f.start_s, up=False)
+            sequence[a.id].append(f.id)
+            done.add(f.id)
+        asm_free[a.id] = max(
+            [inst.now, *(ticks(f.end_s) for f in fr)],
+        )
+        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
+        remaining[a.id] = sum(
+            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
+        )
+    for tr in prob.state.history.transports if prob.state.history else []:
+        del tr  # transports already begun are history; transporters' release covers them
+
+    def arrival(asm: str, cell: Cell) -> tuple[int, int | None]:
+        """Earliest time the assembly can be at `cell`, and the transport start used."""
+        here = asm_cell[asm]
+        if here is None or here == cell:
+            return asm_free[asm], None
+        if not tr_avail:
+            return -1, None
+        t_free = min(tr_avail.values()) + tr_delta
+        ts = max(asm_free[asm], t_free)
+        return ts + inst.tt(here, cell), ts
+
+    def formation(kind_id: str) -> tuple[int, list[str], set[int]] | None:
+        """Earliest arrival of all units for a new station of `kind_id` (before the cell)."""
+        kind = prob.kind_by_id[kind_id]
+        chosen: list[str] = []
+        kills: set[int] = set()
+        f = inst.now
+        for e, n in kind.needs:
+            cands = []
+            for u, t in unit_type.items():
+                if t != e:
+                    continue
+                h = unit_holder[u]
+                if h is None:
+                    cands.append((unit_avail[u], 0, u, None))
+                else:
+                    g = stations[h]
+                    if g.frozen_id is not None and not g.accepts:
+                        continue
+                    cands.append((max(g.free_at, g.ready), 1, u, h))
+            if len(cands) < n:
+                return None
+            cands.sort()
+            for avail, _, u, h in cands[:n]:
+                chosen.append(u)
+                if h is not None:
+                    kills.add(h)
+                f = max(f, avail + inst.unit_delta[e])
+        return f, chosen, kills
+
+    def pick_cell(f: int, kills: set[int], near: Cell | None) -> tuple[Cell, int, set[int]] | None:
+        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
+        best = None
+        for c in inst.cluster:
+            extra: set[int] = set()
+            if c in alive_cells:
+                i = alive_cells[c]
+                if i not in kills:
+                    continue
+            t = max(f, cell_free.get(c, 0))
+            for i in kills:
+                if stations[i].cell == c:
+                    t = max(t, max(stations[i].free_at, stations[i].ready))
+            if not tr_avail and near is not None and c != near:
+                continue
+            dist = 0 if near is None else prob.cells_apart(near, c)
+            key = (t, dist, prob.cells_apart(prob.resource_area, c))
+            if best is None or key < best[0]:
+                best = (key, c, t, extra)
+        if best is None:
+            # every cluster cell holds a standing station: dissolve the earliest free one
+            cand = [
+                (max(g.free_at, g.ready), i)
+                for i, g in enumerate(stations)
+                if g.dissolve is None and g.cell in inst.cluster and g.accepts
+            ]
+            if not cand:
+                return None
+            t, i = min(cand)
+            return stations[i].cell, max(f, t), {i}
+        return best[1], best[2], best[3]
+
+    while True:
+        ready_ops: list[Operation] = []
+        for a in prob.assemblies:
+            for o in a.operations:
+                if o not in done and all(q in done for q in a.predecessors[o]):
+                    ready_ops.append(prob.operation_by_id[o])
+        if not ready_ops:
+            break
+        forms: dict[str, tuple[int, list[str], set[int]] | None] = {}
+        cands = []
+        for op in ready_ops:
+            best = None
+            for kind_id, p in inst.p[op.id].items():
+                rel = inst.release[op.id]
+                for i, g in enumerate(stations):
+                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
+                        continue
+                    arr, ts = arrival(op.assembly, g.cell)
+                    if arr < 0:
+                        continue
+                    est = max(rel, g.free_at, g.ready, arr)
+                    key = (est + p, est)
+                    if best is None or key < best[0]:
+                        best = (key, ("old", i, ts))
+                if kind_id not in forms:
+                    forms[kind_id] = formation(kind_id)
+                fm = forms[kind_id]
+                if fm is None:
+                    continue
+                f, chosen, kills = fm
+                pc = pick_cell(f, kills, asm_cell[op.assembly])
+                if pc is None:
+                    continue
+                cell, f2, extra = pc
+                arr, ts = arrival(op.assembly, cell)
+                if arr < 0:
+                    continue
+                ready = f2 + inst.setup[kind_id]
+                est = max(rel, ready, arr)
+                key = (est + p, est)
+                if best is None or key < best[0]:
+                    best = (key, ("new", kind_id, cell, f2, chosen, kills | extra, ts))
+            if best is not None:
+                cands.append((best, op))
+        if not cands:
+            return None
+        t_star = min(b[0][0] for b, _ in cands)
+        conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
+        if noise and rng is not None:
+            (best, op) = max(
+                conflict,
+                key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()),
+            )
+        else:
+            (best, op) = max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+        (_, est), choice = best
+        kind_p = None
+        if choice[0] == "old":
+            _, i, ts = choice
+            g = stations[i]
+        else:
+            _, kind_id, cell, f2, chosen, kills, ts = choice
+            for k in kills:
+                gk = stations[k]
+                gk.dissolve = max(gk.free_at, gk.ready)
+                cell_free[gk.cell] = max(cell_free.get(gk.cell, 0), gk.dissolve)
+                for u in gk.units:
+                    unit_holder[u] = None
+                    unit_avail[u] = gk.dissolve
+            g = _GStation(kind_id, cell, f2, f2 + inst.setup[kind_id], f2 + inst.setup[kind_id])
+            g.units = list(chosen)
+            stations.append(g)
+            i = len(stations) - 1
+            for u in chosen:
+                unit_holder[u] = i
+        kind_p = inst.p[op.id][g.kind]
+        # recompute the timing with the committed station (transporter may be the same)
+        arr, ts = arrival(op.assembly, g.cell)
+        est = max(inst.release[op.id], g.free_at, g.ready, arr)
+        if ts is not None:
+            tid = min(tr_avail, key=lambda t: tr_avail[t])
+            tr_avail[tid] = ts + inst.tt(asm_cell[op.assembly], g.cell)
+            transport_start[op.id] = ts
+        op_station[op.id] = i
+        op_start[op.id] = est
+        g.free_at = est + kind_p
+        asm_free[op.assembly] = est + kind_p
+        asm_cell[op.assembly] = g.cell
+        sequence[op.assembly].append(op.id)
+        remaining[op.assembly] -= min(inst.p[op.id].values())
+        done.add(op.id)
+    out_st = []
+    for g in stations:
+        d = g.dissolve if g.dissolve is not None else max(g.free_at, g.ready)
+        out_st.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id, tuple(g.units)))
+    sol = Solution(out_st, op_station, op_start, sequence, transport_start)
+    sol.finish(inst)
+    return sol
+
+
+def best_greedy(inst: Instance, tries: int = 12, seed: int = 0, budget_s: float = 2.0):
+    """The deterministic greedy plus a few randomised priority variants; the best one."""
+    t0 = time.monotonic()
+    best = greedy(inst)
+    rng = random.Random(seed)
+    for _ in range(tries):
+        if time.monotonic() - t0 > budget_s:
+            break
+        s = greedy(inst, rng, noise=0.3)
+        if s is not None and (best is None or s.makespan < best.makespan):
+            best = s
+    return best
+
+
+# --------------------------------------------------------------------------- slots
+
+
+@dataclass
+class Slot:
+    index: int
+    kind: str
+    cells: tuple[Cell, ...]
+    frozen_id: str | None = None
+
+
+def slot_pool(inst: Instance, hint: Solution | None, extra_per_kind: int = 1) -> list[Slot]:
+    """Candidate station instances: every standing/past station, then per station type as
+    many as the hint uses plus `extra_per_kind` (bounded by how many could coexist)."""
+    prob = inst.problem
+    slots: list[Slot] = []
+    for fs in prob.state.stations.values():
+        slots.append(Slot(len(slots), fs.station_type, (fs.cell,), fs.id))
+    used: dict[str, int] = {}
+    if hint is not None:
+        for s in hint.stations:
+            if s.frozen_id is None:
+                used[s.kind] = used.get(s.kind, 0) + 1
+    demand: dict[str, int] = {}
+    for o in prob.open_operations:
+        for k in inst.p[o.id]:
+            demand[k] = demand.get(k, 0) + 1
+    for kind in prob.buildable_kinds:
+        if kind.id not in demand:
+            continue
+        fit = min(
+            (inst.capacity.get(e, 0) // n for e, n in kind.needs), default=inst.concurrency
+        )
+        n = used.get(kind.id, 0) + extra_per_kind
+        n = max(used.get(kind.id, 0), min(n, demand[kind.id], max(fit, 1) + 2))
+        for _ in range(n):
+            slots.append(Slot(len(slots), kind.id, tuple(inst.cluster)))
+    return slots
+
+
+def map_hint(inst: Instance, slots: list[Slot], sol: Solution) -> dict[int, int] | None:
+    """Station index in `sol` -> slot index (same type, in order of setup)."""
+    by_kind: dict[str, list[int]] = {}
+    for s in slots:
+        if s.frozen_id is None:
+            by_kind.setdefault(s.kind, []).append(s.index)
+    frozen_slot = {s.frozen_id: s.index for s in slots if s.frozen_id is not None}
+    out: dict[int, int] = {}
+    order = sorted(range(len(sol.stations)), key=lambda i: (sol.stations[i].setup, i))
+    taken: dict[str, int] = {}
+    for i in order:
+        st = sol.stations[i]
+        if st.frozen_id is not None:
+            out[i] = frozen_slot[st.frozen_id]
+            continue
+        lst = by_kind.get(st.kind, [])
+        j = taken.get(st.kind, 0)
+        if j >= len(lst) or st.cell not in inst.cluster:
+            return None
+        out[i] = lst[j]
+        taken[st.kind] = j + 1
+    return out
+
+
+# --------------------------------------------------------------------------- CP model
+
+
+class _Callback(cp_model.CpSolverSolutionCallback):
+    def __init__(self, tracker: ProgressTracker | None, offset_s: float = 0.0):
+        super().__init__()
+        self.tracker = tracker
+        self.times: list[tuple[float, int]] = []
+        self.offset_s = offset_s
+
+    def on_solution_callback(self) -> None:
+        obj = int(self.ObjectiveValue())
+        self.times.append((self.WallTime(), obj))
+        if self.tracker is not None:
+            self.tracker.solution(seconds(obj))
+
+
+@dataclass
+class CpResult:
+    solution: Solution | None
+    status: str  # OPTIMAL | FEASIBLE | INFEASIBLE | UNKNOWN | MODEL_INVALID
+    bound: int
+    wall_s: float
+    solutions: list[tuple[float, int]]
+
+
+class PlanningModel:
+    """The CP-SAT interval model over a slot pool (see the module docstring)."""
+
+    def __init__(
+        self,
+        inst: Instance,
+        slots: list[Slot],
+        horizon: int,
+        exact_units: dict[str, list[int]] | None = None,
+    ):
+        self.inst = inst
+        self.slots = slots
+        self.H = horizon
+        self.exact_units = exact_units
+        self.m = cp_model.CpModel()
+        self._build()
+
+    # ..................................................................... build
+    def _build(self) -> None:  # noqa: C901 - one model, read top to bottom
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        frozen = prob.frozen
+        fstations = prob.state.stations
+        cells_all = sorted(set(inst.cluster) | {fs.cell for fs in fstations.values()})
+        self.present: dict[int, cp_model.IntVar] = {}
+        self.zcell: dict[tuple[int, Cell], cp_model.IntVar] = {}
+        self.setup_v: dict[int, cp_model.IntVar] = {}
+        self.dissolve_v: dict[int, cp_model.IntVar] = {}
+        self.row: dict[int, cp_model.LinearExpr] = {}
+        self.col: dict[int, cp_model.LinearExpr] = {}
+        cell_intervals: dict[Cell, list] = {c: [] for c in cells_all}
+        for s in self.slots:
+            setup_t = inst.setup[s.kind]
+            if s.frozen_id is not None:
+                fs = fstations[s.frozen_id]
+                pres = m.NewConstant(1)
+                st = m.NewConstant(ticks(fs.setup_start_s, up=False))
+                if fs.dissolve_s is not None:
+                    dis = m.NewConstant(ticks(fs.dissolve_s))
+                else:
+                    lo = max(
+                        [inst.now, ticks(fs.ready_s)]
+                        + [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
+                    )
+                    dis = m.NewIntVar(lo, max(lo, H), f"dis{s.index}")
+                    if not fs.accepts_new_work:
+                        m.Add(dis == lo)
+                self.row[s.index] = fs.cell[0]
+                self.col[s.index] = fs.cell[1]
+                z = m.NewConstant(1)
+                self.zcell[(s.index, fs.cell)] = z
+                iv = m.NewIntervalVar(st, dis - st, dis, f"cell{s.index}")
+                cell_intervals[fs.cell].append(iv)
+            else:
+                pres = m.NewBoolVar(f"p{s.index}")
+                st = m.NewIntVar(inst.now, H, f"st{s.index}")
+                dis = m.NewIntVar(inst.now, H, f"dis{s.index}")
+                m.Add(dis >= st + setup_t).OnlyEnforceIf(pres)
+                if self.exact_units is None:
+                    lead = max(
+                        (inst.unit_delta[e] for e, _ in prob.kind_by_id[s.kind].needs),
+                        default=0,
+                    )
+                    m.Add(st >= inst.now + lead).OnlyEnforceIf(pres)
+                m.Add(st == inst.now).OnlyEnforceIf(pres.Not())
+                m.Add(dis == inst.now).OnlyEnforceIf(pres.Not())
+                zs = []
+                for c in s.cells:
+                    z = m.NewBoolVar(f"z{s.index}_{c[0]}_{c[1]}")
+                    self.zcell[(s.index, c)] = z
+                    zs.append(z)
+                    size = m.NewIntVar(0, H, "")
+                    iv = m.NewOptionalIntervalVar(st, size, dis, z, f"cell{s.index}_{c}")
+                    cell_intervals[c].append(iv)
+                m.Add(sum(zs) == pres)
+                self.row[s.index] = sum(self.zcell[(s.index, c)] * c[0] for c in s.cells)
+                self.col[s.index] = sum(self.zcell[(s.index, c)] * c[1] for c in s.cells)
+            self.present[s.index] = pres
+            self.setup_v[s.index] = st
+            self.dissolve_v[s.index] = dis
+        for ivs in cell_intervals.values():
+            if len(ivs) > 1:
+                m.AddNoOverlap(ivs)
+        # symmetry: slots of one type are used in order and set up in order
+        by_kind: dict[str, list[Slot]] = {}
+        for s in self.slots:
+            if s.frozen_id is None:
+                by_kind.setdefault(s.kind, []).append(s)
+        for lst in by_kind.values():
+            for a, b in zip(lst, lst[1:], strict=False):
+                m.AddImplication(self.present[b.index], self.present[a.index])
+                m.Add(self.setup_v[a.index] <= self.setup_v[b.index]).OnlyEnforceIf(
+                    self.present[b.index]
+                )
+        # ............................................................ equipment
+        if self.exact_units is None:
+            for e, capacity in inst.capacity.items():
+                ivs, dem = [], []
+                for s in self.slots:
+                    if s.frozen_id is not None:
+                        fs = fstations[s.frozen_id]
+                        n = sum(1 for u in fs.equipment if prob.unit_types_all.get(u) == e)
+                        n = sum(
+                            1
+                            for u in fs.equipment
+                            if u in prob.unit_by_id and prob.unit_by_id[u].equipment_type == e
+                        )
+                        if n == 0:
+                            continue
+                        st, dis = self.setup_v[s.index], self.dissolve_v[s.index]
+                        ivs.append(m.NewIntervalVar(st, dis - st, dis, ""))
+                        dem.append(n)
+                        continue
+                    need = dict(prob.kind_by_id[s.kind].needs).get(e, 0)
+                    if need == 0:
+                        continue
+                    d = inst.unit_delta[e]
+                    st, dis = self.setup_v[s.index], self.dissolve_v[s.index]
+                    size = m.NewIntVar(0, H + d, "")
+                    ivs.append(
+                        m.NewOptionalIntervalVar(st - d, size, dis, self.present[s.index], "")
+                    )
+                    dem.append(need)
+                bound_units = {
+                    u for fs in fstations.values() if fs.dissolve_s is None for u in fs.equipment
+                }
+                for u in prob.units_of_type(e):
+                    r = ticks(u.release_s)
+                    if r > 0 and u.id not in bound_units:
+                        ivs.append(m.NewIntervalVar(0, r, r, ""))
+                        dem.append(1)
+                if ivs and sum(dem) > capacity:
+                    m.AddCumulative(ivs, dem, capacity)
+        else:
+            # exact travel: each unit's sequence of slots is fixed
+            for u_id, seq in self.exact_units.items():
+                u = prob.unit_by_id[u_id]
+                prev_cell, prev_end = u.cell, ticks(u.release_s)
+                prev_slot = None
+                for si in seq:
+                    s = self.slots[si]
+                    st = self.setup_v[si]
+                    if s.frozen_id is None:
+                        # the slot's cell is fixed in this mode (one candidate)
+                        (c,) = s.cells
+                        tr = prob.travel_ticks(u.speed_m_s, prev_cell, c)
+                        if prev_slot is None:
+                            m.Add(st >= prev_end + tr)
+                        else:
+                            m.Add(st >= self.dissolve_v[prev_slot] + tr)
+                        prev_cell = c
+                    else:
+                        prev_cell = fstations[s.frozen_id].cell
+                    prev_slot = si
+        # ............................................................ operations
+        self.start: dict[str, cp_model.IntVar] = {}
+        self.end: dict[str, cp_model.LinearExpr] = {}
+        self.assign: dict[tuple[str, int], cp_model.IntVar] = {}
+        self.op_row: dict[str, cp_model.IntVar] = {}
+        self.op_col: dict[str, cp_model.IntVar] = {}
+        slot_intervals: dict[int, list] = {s.index: [] for s in self.slots}
+        slots_of_kind: dict[str, list[Slot]] = {}
+        for s in self.slots:
+            if s.frozen_id is None or fstations[s.frozen_id].accepts_new_work and (
+                fstations[s.frozen_id].dissolve_s is None
+            ):
+                slots_of_kind.setdefault(s.kind, []).append(s)
+        frozen_slot = {s.frozen_id: s.index for s in self.slots if s.frozen_id is not None}
+        self.master: dict[str, cp_model.IntervalVar] = {}
+        for op in prob.operations:
+            if op.id in frozen:
+                f = frozen[op.id]
+                si = frozen_slot[f.station]
+                a, b = ticks(f.start_s, up=False), ticks(f.end_s)
+                stv = m.NewConstant(a)
+                self.start[op.id] = stv
+                self.end[op.id] = m.NewConstant(b)
+                y = m.NewConstant(1)
+                self.assign[(op.id, si)] = y
+                iv = m.NewIntervalVar(stv, b - a, b, "")
+                slot_intervals[si].append(iv)
+                self.master[op.id] = iv
+                self.op_row[op.id] = m.NewConstant(self.slots[si].cells[0][0])
+                self.op_col[op.id] = m.NewConstant(self.slots[si].cells[0][1])
+                continue
+            rel = max(inst.release[op.id], inst.now)
+            stv = m.NewIntVar(rel, H, f"s_{op.id}")
+            self.start[op.id] = stv
+            ys, durs = [], []
+            r = m.NewIntVar(0, prob.rows - 1, "")
+            c = m.NewIntVar(0, prob.cols - 1, "")
+            self.op_row[op.id], self.op_col[op.id] = r, c
+            for kind_id, p in inst.p[op.id].items():
+                for s in slots_of_kind.get(kind_id, []):
+                    y = m.NewBoolVar(f"y_{op.id}_{s.index}")
+                    self.assign[(op.id, s.index)] = y
+                    ys.append(y)
+                    durs.append(p)
+                    iv = m.NewOptionalFixedSizeIntervalVar(stv, p, y, "")
+                    slot_intervals[s.index].append(iv)
+                    m.AddImplication(y, self.present[s.index])
+                    m.Add(stv >= self.setup_v[s.index] + inst.setup[kind_id]).OnlyEnforceIf(y)
+                    m.Add(stv + p <= self.dissolve_v[s.index]).OnlyEnforceIf(y)
+                    m.Add(r == self.row[s.index]).OnlyEnforceIf(y)
+                    m.Add(c == self.col[s.index]).OnlyEnforceIf(y)
+            m.AddExactlyOne(ys)
+            lo, hi = min(durs), max(durs)
+            dur = m.NewIntVar(lo, hi, "")
+            m.Add(dur == sum(p * y for p, y in zip(durs, ys, strict=True)))
+            endv = m.NewIntVar(rel + lo, H, f"e_{op.id}")
+            m.Add(endv == stv + dur)
+            self.end[op.id] = endv
+            self.master[op.id] = m.NewIntervalVar(stv, dur, endv, "")
+        for s in self.slots:
+            ivs = slot_intervals[s.index]
+            if len(ivs) > 1:
+                m.AddNoOverlap(ivs)
+            if s.frozen_id is None:
+                ys = [y for (o, si), y in self.assign.items() if si == s.index]
+                if ys:
+                    m.Add(sum(ys) >= 1).OnlyEnforceIf(self.present[s.index])
+                else:
+                    m.Add(self.present[s.index] == 0)
+        # ............................................................ assemblies
+        self.arcs: dict[tuple[str, str, str], cp_model.IntVar] = {}
+        tr_ivs, tr_dem = [], []
+        self.tstart: dict[str, cp_model.IntVar] = {}
+        self.moved: dict[str, cp_model.IntVar] = {}
+        tdelta = inst.transporter_delta
+        tt = inst.transport_ticks
+        linear_tt = all(tt[d] == d * tt[1] for d in range(len(tt))) if len(tt) > 1 else True
+        for a in prob.assemblies:
+            ops = list(a.operations)
+            m.AddNoOverlap([self.master[o] for o in ops])
+            for x, y in a.precedence:
+                m.Add(self.start[y] >= self.end[x])
+            node = {o: i + 1 for i, o in enumerate(ops)}
+            arcs = []
+            incoming: dict[str, list[tuple[str | None, cp_model.IntVar]]] = {o: [] for o in ops}
+            for o in ops:
+                if a.may_be_first(o):
+                    lit = m.NewBoolVar("")
+                    arcs.append((0, node[o], lit))
+                    incoming[o].append((None, lit))
+                    self.arcs[(a.id, "", o)] = lit
+                if a.may_be_last(o):
+                    lit = m.NewBoolVar("")
+                    arcs.append((node[o], 0, lit))
+                    self.arcs[(a.id, o, "")] = lit
+            for x in ops:
+                for y in ops:
+                    if a.may_follow_directly(x, y):
+                        lit = m.NewBoolVar("")
+                        arcs.append((node[x], node[y], lit))
+                        incoming[y].append((x, lit))
+                        self.arcs[(a.id, x, y)] = lit
+            m.AddCircuit(arcs)
+            for y in ops:
+                if y in frozen:
+                    for x, lit in incoming[y]:
+                        if x is not None:
+                            m.Add(self.start[y] >= self.end[x]).OnlyEnforceIf(lit)
+                    continue
+                dmax = prob.rows + prob.cols
+                dist = m.NewIntVar(0, dmax, "")
+                for x, lit in incoming[y]:
+                    if x is None:
+                        m.Add(dist == 0).OnlyEnforceIf(lit)
+                        continue
+                    dr = m.NewIntVar(0, prob.rows, "")
+                    dc = m.NewIntVar(0, prob.cols, "")
+                    m.AddAbsEquality(dr, self.op_row[x] - self.op_row[y])
+                    m.AddAbsEquality(dc, self.op_col[x] - self.op_col[y])
+                    m.Add(dist == dr + dc).OnlyEnforceIf(lit)
+                    m.Add(self.start[y] >= self.end[x]).OnlyEnforceIf(lit)
+                if not prob.transporters:
+                    m.Add(dist == 0)
+                    continue
+                moved = m.NewBoolVar("")
+                m.Add(dist >= 1).OnlyEnforceIf(moved)
+                m.Add(dist == 0).OnlyEnforceIf(moved.Not())
+                if linear_tt:
+                    tdur = dist * tt[1]
+                else:
+                    tdur = m.NewIntVar(0, max(tt), "")
+                    m.AddElement(dist, tt, tdur)
+                ts = m.NewIntVar(0, H, f"ts_{y}")
+                for x, lit in incoming[y]:
+                    if x is not None:
+                        m.Add(ts >= self.end[x]).OnlyEnforceIf(lit)
+                m.Add(ts + tdur <= self.start[y])
+                size = m.NewIntVar(0, H, "")
+                m.Add(size == tdur + tdelta)
+                tend = m.NewIntVar(0, H, "")
+                m.Add(tend == ts + tdur)
+                tr_ivs.append(m.NewOptionalIntervalVar(ts - tdelta, size, tend, moved, ""))
+                tr_dem.append(1)
+                self.tstart[y] = ts
+                self.moved[y] = moved
+        for t in prob.transporters:
+            r = ticks(t.release_s)
+            if r > 0:
+                tr_ivs.append(m.NewIntervalVar(0, r, r, ""))
+                tr_dem.append(1)
+        if tr_ivs and len(tr_ivs) > len(prob.transporters):
+            m.AddCumulative(tr_ivs, tr_dem, len(prob.transporters))
+        # ............................................................ objective
+        lb = max([inst.now] + [ticks(f.end_s) for f in frozen.values()])
+        self.makespan = m.NewIntVar(lb, H, "makespan")
+        for o in prob.operations:
+            m.Add(self.makespan >= self.end[o.id])
+        m.Minimize(self.makespan)
+
+    # ..................................................................... hint
+    def add_hint(self, sol: Solution, mapping: dict[int, int]) -> None:
+        m, prob, inst = self.m, self.inst.problem, self.inst
+        del m
+        self._hinted: set[int] = set()
+        used = {mapping[i]: st for i, st in enumerate(sol.stations)}
+        for s in self.slots:
+            if s.frozen_id is not None:
+                if s.index in used and not isinstance(self.dissolve_v[s.index], int):
+                    self._hint(self.dissolve_v[s.index], used[s.index].dissolve)
+                continue
+            st = used.get(s.index)
+            self._hint(self.present[s.index], 1 if st else 0)
+            self._hint(self.setup_v[s.index], st.setup if st else inst.now)
+            self._hint(self.dissolve_v[s.index], st.dissolve if st else inst.now)
+            for c in s.cells:
+                self._hint(self.zcell[(s.index, c)], 1 if st and st.cell == c else 0)
+        for op in prob.operations:
+            if op.id in prob.frozen:
+                continue
+            si = mapping[sol.op_station[op.id]]
+            for (o, sj), y in self.assign.items():
+                if o == op.id:
+                    self._hint(y, 1 if sj == si else 0)
+            self._hint(self.start[op.id], sol.op_start[op.id])
+            self._hint(self.end[op.id], sol.op_start[op.id] + sol.op_p(inst, op.id))
+            cell = sol.stations[sol.op_station[op.id]].cell
+            self._hint(self.op_row[op.id], cell[0])
+            self._hint(self.op_col[op.id], cell[1])
+        for a in prob.assemblies:
+            seq = sol.sequence[a.id]
+            pairs = {("", seq[0]), (seq[-1], "")} | set(zip(seq, seq[1:], strict=False))
+            for (aid, x, y), lit in self.arcs.items():
+                if aid == a.id:
+                    self._hint(lit, 1 if (x, y) in pairs else 0)
+            for y in seq:
+                if y in self.moved:
+                    mv = y in sol.transport_start
+                    self._hint(self.moved[y], 1 if mv else 0)
+                    if mv:
+                        self._hint(self.tstart[y], sol.transport_start[y])
+        self._hint(self.makespan, sol.makespan)
+
+    def _hint(self, var, value: int) -> None:
+        if not isinstance(var, cp_model.IntVar):
+            return
+        idx = var.Index()
+        if idx < 0 or idx in self._hinted:
+            return
+        dom = list(self.m.Proto().variables[idx].domain)
+        if len(dom) == 2 and dom[0] == dom[1]:
+            return
+        self._hinted.add(idx)
+        self.m.AddHint(var, int(value))
+
+    # ..................................................................... solve
+    def solve(
+        self,
+        time_limit_s: float,
+        threads: int,
+        tracker: ProgressTracker | None = None,
+        log: bool = False,
+        seed: int = 0,
+    ) -> CpResult:
+        solver = cp_model.CpSolver()
+        solver.parameters.max_time_in_seconds = max(0.1, time_limit_s)
+        solver.parameters.num_workers = threads
+        solver.parameters.random_seed = seed
+        solver.parameters.log_search_progress = log
+        if tracker is not None and BOUND_CALLBACK:
+            solver.best_bound_callback = lambda b: tracker.bound(seconds(int(math.ceil(b))))
+        cb = _Callback(tracker)
+        t0 = time.monotonic()
+        status = solver.Solve(self.m, cb)
+        wall = time.monotonic() - t0
+        name = solver.StatusName(status)
+        if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            return CpResult(None, name, 0, wall, cb.times)
+        return CpResult(
+            self.extract(solver), name, int(math.ceil(solver.BestObjectiveBound())), wall, cb.times
+        )
+
+    def extract(self, solver: cp_model.CpSolver) -> Solution:
+        prob, inst = self.inst.problem, self.inst
+        index_of: dict[int, int] = {}
+        stations: list[Station] = []
+        for s in self.slots:
+            if not solver.Value(self.present[s.index]):
+                continue
+            cell = next(c for c in s.cells if solver.Value(self.zcell[(s.index, c)]))
+            index_of[s.index] = len(stations)
+            stations.append(
+                Station(
+                    s.kind,
+                    cell,
+                    solver.Value(self.setup_v[s.index]),
+                    solver.Value(self.dissolve_v[s.index]),
+                    s.frozen_id,
+                )
+            )
+        op_station, op_start = {}, {}
+        for (o, si), y in self.assign.items():
+            if solver.Value(y):
+                op_station[o] = index_of[si]
+        for o in self.start:
+            op_start[o] = solver.Value(self.start[o])
+        sequence = {}
+        for a in prob.assemblies:
+            sequence[a.id] = sorted(a.operations, key=lambda o: (op_start[o], o))
+            # zero-length operations: follow the circuit to break start-time ties exactly
+            succ = {}
+            for (aid, x, y), lit in self.arcs.items():
+                if aid == a.id and solver.Value(lit):
+                    succ[x] = y
+            seq, cur = [], succ.get("")
+            while cur:
+                seq.append(cur)
+                cur = succ.get(cur)
+            if len(seq) == len(a.operations):
+                sequence[a.id] = seq
+        transport_start = {
+            y: solver.Value(ts) for y, ts in self.tstart.items() if solver.Value(self.moved[y])
+        }
+        sol = Solution(stations, op_station, op_start, sequence, transport_start)
+        sol.finish(inst)
+        return sol
+
+
+# --------------------------------------------------------------------------- realise
+
+
+@dataclass
+class Realised:
+    schedule: Schedule
+    unit_sequences: dict[str, list[int]]  # unit -> station indices in the solution
+
+
+def realise(
+    inst: Instance,
+    sol: Solution,
+    status: str = "feasible",
+    unit_sequences: dict[str, list[int]] | None = None,
+) -> Realised:
+    """Concrete units, transporters, moves and transports for a solution; exact times.
+
+    Units: stations in order of setup; each takes free units of the needed types nearest
+    to its cell, which arrive exactly at its setup start (or, with `unit_sequences`, the
+    units follow the given station sequences). Transporters: transports in order of
+    (start - allowance), each on the free transporter nearest to its pick-up. The
+    allowances guarantee a free unit / transporter always exists; `RuntimeError` if not.
+    """
+    prob = inst.problem
+    state = prob.state
+    fstations = state.stations
+    real_end: dict[int, float] = {}
+    op_end: dict[str, float] = {}
+    for o, i in sol.op_station.items():
+        if o in prob.frozen:
+            op_end[o] = prob.frozen[o].end_s
+        else:
+            op_end[o] = seconds(sol.op_start[o]) + prob.operation_by_id[o].time_on(
+                sol.stations[i].kind
+            )
+        real_end[i] = max(real_end.get(i, -1.0), op_end[o])
+    dissolve_s: dict[int, float] = {}
+    for i, st in enumerate(sol.stations):
+        kind = prob.kind_by_id[st.kind]
+        ready = seconds(st.setup) + kind.setup_s
+        if st.frozen_id is not None:
+            fs = fstations[st.frozen_id]
+            if fs.dissolve_s is not None:
+                dissolve_s[i] = fs.dissolve_s
+            elif not fs.accepts_new_work:
+                dissolve_s[i] = seconds(st.dissolve)
+            else:
+                dissolve_s[i] = max(fs.ready_s, real_end.get(i, fs.ready_s), state.now_s)
+        else:
+            dissolve_s[i] = max(ready, real_end.get(i, ready))
+    if unit_sequences is None:
+        station_units, moves, unit_seq = _colour_units(inst, sol, dissolve_s)
+    else:
+        station_units, moves = _follow_units(inst, sol, dissolve_s, unit_sequences)
+        unit_seq = unit_sequences
+    # station ids: keep frozen ids, number new ones after them in setup order
+    ids: dict[int, str] = {}
+    taken = {fs for fs in fstations}
+    n = 1
+    for i in sorted(range(len(sol.stations)), key=lambda i: (sol.stations[i].setup, i)):
+        st = sol.stations[i]
+        if st.frozen_id is not None:
+            ids[i] = st.frozen_id
+            continue
+        while f"SH_{n}" in taken:
+            n += 1
+        ids[i] = f"SH_{n}"
+        taken.add(ids[i])
+    planned_st = []
+    for i, st in enumerate(sol.stations):
+        kind = prob.kind_by_id[st.kind]
+        if st.frozen_id is not None:
+            fs = fstations[st.frozen_id]
+            setup_s, ready_s = fs.setup_start_s, fs.ready_s
+        else:
+            setup_s = seconds(st.setup)
+            ready_s = setup_s + kind.setup_s
+        planned_st.append(
+            PlannedStation(
+                ids[i], st.kind, st.cell, list(station_units[i]), setup_s, ready_s, dissolve_s[i]
+            )
+        )
+    for mv in moves:
+        mv.station = ids[int(mv.station[1:])]
+    if state.history is not None:
+        moves = [*state.history.equipment_moves, *moves]
+    # ----- operations
+    planned_ops = []
+    for o in prob.operations:
+        i = sol.op_station[o.id]
+        start = prob.frozen[o.id].start_s if o.id in prob.frozen else seconds(sol.op_start[o.id])
+        planned_ops.append(
+            PlannedOperation(
+                o.id, o.assembly, o.order, o.operation_type, ids[i], start, op_end[o.id]
+            )
+        )
+    # ----- transports
+    tr_pos = {t.id: t.cell for t in prob.transporters}
+    tr_free = {t.id: t.release_s for t in prob.transporters}
+    tr_speed = {t.id: t.speed_m_s for t in prob.transporters}
+    jobs = []
+    for a in prob.assemblies:
+        seq = sol.sequence[a.id]
+        for x, y in zip(seq, seq[1:], strict=False):
+            if y in prob.frozen:
+                continue
+            cx = sol.stations[sol.op_station[x]].cell
+            cy = sol.stations[sol.op_station[y]].cell
+            if cx == cy:
+                continue
+            ts = sol.transport_start.get(y)
+            if ts is None:
+                ts = ticks(op_end[x])
+            jobs.append((ts - inst.transporter_delta, ts, a.id, cx, cy))
+    transports = list(state.history.transports) if state.history is not None else []
+    for _, ts, asm, cx, cy in sorted(jobs):
+        start = seconds(ts)
+        free = [
+            t
+            for t in tr_pos
+            if tr_free[t] + prob.travel_s(tr_speed[t], tr_pos[t], cx) <= start + 1e-9
+        ]
+        if not free:
+            raise RuntimeError(f"no free transporter for {asm} at {start} s")
+        t = min(free, key=lambda t: (prob.cells_apart(tr_pos[t], cx), tr_free[t], t))
+        end = start + prob.travel_s(tr_speed[t], cx, cy)
+        transports.append(PlannedTransport(asm, t, cx, cy, start, end))
+        tr_pos[t] = cy
+        tr_free[t] = end
+    makespan = max((op.end_s for op in planned_ops), default=0.0)
+    sched = Schedule(
+        case=prob.name,
+        status=status,
+        makespan_s=round(makespan, 6),
+        lower_bound_s=None,
+        gap=None,
+        solve_time_s=0.0,
+        solver={},
+        stations=sorted(planned_st, key=lambda s: (s.setup_start_s, s.id)),
+        operations=planned_ops,
+        transports=sorted(transports, key=lambda t: (t.start_s, t.assembly)),
+        equipment_moves=sorted(moves, key=lambda m: (m.start_s, m.equipment)),
+    )
+    return Realised(sched, unit_seq)
+
+
+def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
+    prob = inst.problem
+    fstations = prob.state.stations
+    unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
+    unit_free: dict[str, float] = {u.id: u.release_s for u in prob.units}
+    unit_speed = {u.id: u.speed_m_s for u in prob.units}
+    unit_type = {u.id: u.equipment_type for u in prob.units}
+    station_units: dict[int, list[str]] = {}
+    moves: list[PlannedMove] = []
+    unit_seq: dict[str, list[int]] = {u.id: [] for u in prob.units}
+    order = sorted(
+        range(len(sol.stations)),
+        key=lambda i: (sol.stations[i].frozen_id is None, sol.stations[i].setup, i),
+    )
+    for i in order:
+        st = sol.stations[i]
+        if st.frozen_id is not None:
+            fs = fstations[st.frozen_id]
+            station_units[i] = list(fs.equipment)
+            for u in fs.equipment:
+                if u in unit_pos:
+                    unit_pos[u] = fs.cell
+                    unit_free[u] = dissolve_s[i]
+                    unit_seq[u].append(i)
+            continue
+        kind = prob.kind_by_id[st.kind]
+        setup_s = seconds(st.setup)
+        chosen: list[str] = []
+        for e, n in kind.needs:
+            cands = [
+                u
+                for u in unit_pos
+                if unit_type[u] == e
+                and u not in chosen
+                and unit_free[u] + prob.travel_s(unit_speed[u], unit_pos[u], st.cell)
+                <= setup_s + 1e-9
+            ]
+            if len(cands) < n:
+                raise RuntimeError(f"no free {e} unit for a {st.kind} station at {setup_s} s")
+            cands.sort(key=lambda u: (prob.cells_apart(unit_pos[u], st.cell), unit_free[u], u))
+            chosen.extend(cands[:n])
+        for u in chosen:
+            travel = prob.travel_s(unit_speed[u], unit_pos[u], st.cell)
+            start = setup_s - travel
+            moves.append(PlannedMove(u, f"#{i}", unit_pos[u], st.cell, start, setup_s))
+            unit_pos[u] = st.cell
+            unit_free[u] = dissolve_s[i]
+            unit_seq[u].append(i)
+        station_units[i] = chosen
+    return station_units, moves, unit_seq
+
+
+def _follow_units(
+    inst: Instance, sol: Solution, dissolve_s: dict[int, float], seqs: dict[str, list[int]]
+):
+    prob = inst.problem
+    fstations = prob.state.stations
+    station_units: dict[int, list[str]] = {i: [] for i in range(len(sol.stations))}
+    for i, st in enumerate(sol.stations):
+        if st.frozen_id is not None:
+            station_units[i] = list(fstations[st.frozen_id].equipment)
+    moves: list[PlannedMove] = []
+    for u_id, seq in seqs.items():
+        u = prob.unit_by_id[u_id]
+        pos, free = u.cell, u.release_s
+        for i in seq:
+            st = sol.stations[i]
+            if st.frozen_id is None:
+                setup_s = seconds(st.setup)
+                travel = prob.travel_s(u.speed_m_s, pos, st.cell)
+                if setup_s - travel < free - 1e-9:
+                    raise RuntimeError(f"{u_id} cannot reach station #{i} in time")
+                moves.append(PlannedMove(u_id, f"#{i}", pos, st.cell, setup_s - travel, setup_s))
+                station_units[i].append(u_id)
+            pos, free = st.cell, dissolve_s[i]
+    return station_units, moves
+
+
+def fstations_ready(fstations, st: Station) -> float:
+    if st.frozen_id is None:
+        return 0.0
+    return fstations[st.frozen_id].ready_s
+
+
+# --------------------------------------------------------------------------- driver
+
+
+@dataclass
+class SearchResult:
+    solution: Solution | None
+    schedule: Schedule | None
+    bound_ticks: int
+    status: str  # optimal | feasible | timeout | infeasible
+    first_solution_s: float | None
+    best_solution_s: float | None
+    log: list[str] = field(default_factory=list)
+
+
+def search(
+    problem: PlanningProblem,
+    *,
+    time_limit_s: float,
+    threads: int = 2,
+    tracker: ProgressTracker | None = None,
+    seed: int = 0,
+    log: bool = False,
+    tighten_share: float = 0.15,
+) -> SearchResult:
+    """Greedy hint, CP-SAT over the slot pool, exact-travel tightening; best valid plan."""
+    tracker = tracker or ProgressTracker()
+    t0 = time.monotonic()
+    notes: list[str] = []
+    inst = Instance.build(problem)
+    tracker.set_phase("greedy")
+    hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.05 * time_limit_s + 0.2))
+    if hint is None:
+        return SearchResult(None, None, 0, "infeasible", None, None, ["greedy found no plan"])
+    best = hint
+    best_sched = realise(inst, hint).schedule
+    tracker.solution(best_sched.makespan_s, "greedy")
+    notes.append(f"greedy makespan {best_sched.makespan_s:.1f} s")
+    slots = slot_pool(inst, hint)
+    mapping = map_hint(inst, slots, hint)
+    model = PlanningModel(inst, slots, horizon=hint.makespan)
+    if mapping is not None:
+        model.add_hint(hint, mapping)
+    remaining = time_limit_s - (time.monotonic() - t0)
+    tracker.set_phase("search")
+    main_share = 1.0 - tighten_share
+    res = model.solve(remaining * main_share, threads, tracker, log=log, seed=seed)
+    notes.append(
+        f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots, bound {res.bound}"
+    )
+    bound = res.bound if res.solution is not None else 0
+    optimal = res.status == "OPTIMAL"
+    if res.solution is not None:
+        r = realise(inst, res.solution)
+        if r.schedule.makespan_s <= best_sched.makespan_s + 1e-9:
+            best, best_sched = res.solution, r.schedule
+    if res.status == "INFEASIBLE":
+        # the hint is feasible for the model, so this only happens when the hint was not
+        # mappable; the greedy plan stands
+        notes.append("cp-sat model infeasible with this pool; keeping the greedy plan")
+    # exact travel: fix unit sequences and cells, re-optimise timing and assignment
+    remaining = time_limit_s - (time.monotonic() - t0)
+    if remaining > 0.5 and not (optimal and tighten_share <= 0):
+        tracker.set_phase("exact-travel")
+        better = tighten(inst, best, remaining, threads, tracker, seed)
+        if better is not None:
+            sol2, sched2 = better
+            if sched2.makespan_s < best_sched.makespan_s - 1e-9:
+                notes.append(
+                    f"exact travel: {best_sched.makespan_s:.1f} -> {sched2.makespan_s:.1f} s"
+                )
+                best, best_sched = sol2, sched2
+                optimal = False
+    status = "optimal" if optimal and best.makespan <= bound else "feasible"
+    if not optimal and time.monotonic() - t0 >= time_limit_s - 0.05:
+        status = "timeout" if res.solution is None and best is hint else "feasible"
+    return SearchResult(
+        best,
+        best_sched,
+        bound,
+        status,
+        tracker.first_solution_s,
+        tracker.best_solution_s,
+        notes,
+    )
+
+
+def tighten(
+    inst: Instance,
+    sol: Solution,
+    time_limit_s: float,
+    threads: int,
+    tracker: ProgressTracker | None,
+    seed: int = 0,
+) -> tuple[Solution, Schedule] | None:
+    """Re-optimise with each station's cell and each unit's station sequence fixed, the
+    travel allowances replaced by exact unit travel (op assignment and timing stay free)."""
+    r = realise(inst, sol)
+    slots = []
+    for i, st in enumerate(sol.stations):
+        slots.append(Slot(i, st.kind, (st.cell,), st.frozen_id))
+    exact = {u: seq for u, seq in r.unit_sequences.items() if seq}
+    model = PlanningModel(inst, slots, horizon=sol.makespan, exact_units=exact)
+    # presence is fixed: every station of the plan stays
+    for s in slots:
+        if s.frozen_id is None:
+            model.m.Add(model.present[s.index] == 1)
+    # without allowances the transporter cumulative is still allowance-based (exact in
+    # realise); unit travel is exact
+    model.add_hint(sol, {i: i for i in range(len(sol.stations))})
+    res = model.solve(time_limit_s, threads, tracker, seed=seed)
+    if res.solution is None:
+        return None
+    # the units must stay on their sequences: realise with the same sequences
+    sched = realise_fixed(inst, res.solution, exact)
+    if sched is None:
+        return None
+    return res.solution, sched
+
+
+def realise_fixed(inst: Instance, sol: Solution, unit_seq: dict[str, list[int]]) -> Schedule | None:
+    """Like `realise`, but units follow the given station sequences (exact travel)."""
+    try:
+        return realise(inst, sol, unit_sequences=unit_seq).schedule
+    except RuntimeError:
+        return None
+
+
+def solver_version() -> str:
+    import ortools
+
+    return ortools.__version__
+
+
+def chain_bound_s(problem: PlanningProblem) -> float:
+    """A simple lower bound (seconds) in case `lmas_kg.planning.bounds` is not available.
+
+    max over assemblies of release + earliest possible first ready + sum of shortest
+    processing times (an assembly's operations never overlap), and the work bound over
+    the stations that can coexist.
+    """
+    inst = Instance.build(problem)
+    frozen = problem.frozen
+    now = problem.state.now_s
+    first_ready: dict[str, float] = {}
+    for k in problem.buildable_kinds:
+        travel = 0.0
+        for e, _ in k.needs:
+            us = problem.units_of_type(e)
+            nearest = min(
+                (
+                    u.release_s + min(problem.travel_s(u.speed_m_s, u.cell, c) for c in
+                                      problem.allowed_cells)
+                    for u in us
+                ),
+                default=0.0,
+            )
+            travel = max(travel, nearest)
+        first_ready[k.id] = max(now, travel) + k.setup_s
+    standing = {
+        fs.station_type: fs.ready_s
+        for fs in problem.state.stations.values()
+        if fs.dissolve_s is None and fs.accepts_new_work
+    }
+    for t, r in standing.items():
+        first_ready[t] = min(first_ready.get(t, math.inf), r)
+    best = 0.0
+    total_work = 0.0
+    earliest = math.inf
+    for a in problem.assemblies:
+        open_ops = [o for o in a.operations if o not in frozen]
+        done_end = max((frozen[o].end_s for o in a.operations if o in frozen), default=0.0)
+        work = sum(problem.operation_by_id[o].min_time_s for o in open_ops)
+        total_work += work
+        if not open_ops:
+            best = max(best, done_end)
+            continue
+        firsts = [
+            o for o in open_ops if all(q in frozen for q in a.predecessors[o])
+        ]
+        start = min(
+            max(
+                problem.operation_by_id[o].release_s,
+                done_end,
+                min(first_ready.get(t, math.inf) for t, _ in problem.options(
+                    problem.operation_by_id[o])),
+            )
+            for o in firsts
+        )
+        earliest = min(earliest, start)
+        best = max(best, start + work)
+    if math.isfinite(earliest) and inst.concurrency > 0:
+        best = max(best, earliest + total_work / inst.concurrency)
+    return best
+
+
+def _unused(*_: Iterable) -> None:  # pragma: no cover - keeps imports honest
+    return None
+
+
+__all__ = [
+    "TICKS_PER_S",
+    "Instance",
+    "PlanningModel",
+    "SearchResult",
+    "Solution",
+    "chain_bound_s",
+    "greedy",
+    "realise",
+    "search",
+    "solver_version",
+]

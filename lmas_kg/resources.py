@@ -1,0 +1,33 @@
+"""Where the knowledge files (OWL, SHACL, SPARQL) live, installed or in a source checkout.
+
+A wheel carries them under `lmas_kg/_knowledge/`; a source checkout (or an editable
+install) has them at the repository's top level, beside `lmas_kg/`.
+"""
+
+from functools import cache
+from pathlib import Path
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+@cache
+def knowledge_dir(name: str) -> Path:
+    """The folder `holontology`, `shapes` or `queries`."""
+    for candidate in (_PACKAGE_DIR / "_knowledge" / name, _PACKAGE_DIR.parent / name):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"knowledge folder {name!r} is missing from the installation")
+
+
+def ontology_file(name: str) -> Path:
+    return knowledge_dir("holontology") / name
+
+
+def shapes_file(name: str) -> Path:
+    return knowledge_dir("shapes") / name
+
+
+@cache
+def query(path: str) -> str:
+    """The text of a SPARQL file, e.g. `query("competency/a_transport.rq")`."""
+    return (knowledge_dir("queries") / path).read_text(encoding="utf-8")

@@ -1,0 +1,1 @@
+"""The discrete-event simulation that drives the physical side of an execution."""

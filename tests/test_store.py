@@ -1,0 +1,58 @@
+"""The store: named graphs, the ontology loaded at start, atomic writes, persistence on disk."""
+
+import pyoxigraph as ox
+import pytest
+
+from lmas_kg import namespaces as ns
+from lmas_kg.store import KnowledgeStore
+
+EX = "https://example.org/"
+
+
+def _triple(s: str, o: str) -> ox.Triple:
+    return ox.Triple(ox.NamedNode(EX + s), ox.NamedNode(EX + "p"), ox.Literal(o))
+
+
+def test_ontology_is_loaded_into_its_own_graph():
+    store = KnowledgeStore()
+    assert store.graph_size(ns.ONTOLOGY_GRAPH) > 500
+    assert store.ask(
+        f"ASK {{ GRAPH <{ns.ONTOLOGY_GRAPH}> {{ flermo:Station a owl:Class }} }}", union=False
+    )
+    assert not store.has_graph(ns.KNOWLEDGE_GRAPH)
+
+
+def test_replace_graph_swaps_content_and_leaves_other_graphs_alone():
+    store = KnowledgeStore()
+    ontology_size = store.graph_size(ns.ONTOLOGY_GRAPH)
+    store.replace_graph(ns.KNOWLEDGE_GRAPH, [_triple("a", "1"), _triple("b", "2")])
+    store.replace_graph(ns.KNOWLEDGE_GRAPH, [_triple("c", "3")])
+    rows = store.select(f"SELECT ?s WHERE {{ GRAPH <{ns.KNOWLEDGE_GRAPH}> {{ ?s ?p ?o }} }}")
+    assert [r["s"].value for r in rows] == [EX + "c"]
+    assert store.graph_size(ns.ONTOLOGY_GRAPH) == ontology_size
+
+
+def test_a_failed_update_changes_nothing():
+    store = KnowledgeStore()
+    store.replace_graph(ns.KNOWLEDGE_GRAPH, [_triple("a", "1")])
+    before = set(store.quads())
+    with pytest.raises(SyntaxError):
+        store.update(f"DROP GRAPH <{ns.KNOWLEDGE_GRAPH}> ; INSERT DATA {{ broken")
+    assert set(store.quads()) == before
+
+
+def test_on_disk_store_keeps_its_content_across_reopen(tmp_path):
+    store = KnowledgeStore(tmp_path / "db")
+    store.replace_graph(ns.PLAN_GRAPH, [_triple("plan", "kept")])
+    store.flush()
+    del store
+    reopened = KnowledgeStore(tmp_path / "db")
+    assert reopened.graph_size(ns.PLAN_GRAPH) == 1
+    assert reopened.ask(f'ASK {{ <{EX}plan> ?p "kept" }}')
+
+
+def test_reloading_the_ontology_does_not_duplicate_it(tmp_path):
+    first = KnowledgeStore(tmp_path / "db")
+    size = first.graph_size(ns.ONTOLOGY_GRAPH)
+    del first
+    assert KnowledgeStore(tmp_path / "db").graph_size(ns.ONTOLOGY_GRAPH) == size

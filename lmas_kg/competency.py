@@ -370,6 +370,8 @@ def format_report(
             f"The reference ontologies folder {ref} is missing: only Holontology and the "
             f"published columns are shown (give --reference-dir DIR or set {REFERENCE_DIR_ENV}).",
             96,
+            break_long_words=False,
+            break_on_hyphens=False,
         )
     else:
         for key, status, detail in sorted(problems):

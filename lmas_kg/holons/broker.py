@@ -53,6 +53,7 @@ def read_local_schedules(system: HolonSystem) -> LocalSchedules:
             assemblies.append(op.assembly)
         local.order_of_holon[op.order_holon] = op.order
         local.sub_of_holon[op.sub_holon] = op.sub
+        local.assembly_of_sub[op.sub] = op.assembly
     for r in system.select("local_moves"):
         m = PlannedMove(
             value(r["move"]), value(r["unit"]), value(r["unitHolon"]), value(r["station"]),
@@ -79,9 +80,14 @@ def read_local_schedules(system: HolonSystem) -> LocalSchedules:
 def configure(system: HolonSystem) -> None:
     """Create and configure every holon from the plan graph; register planned wake-ups."""
     system.update("configure_holons")
-    local = system.local = read_local_schedules(system)
+    local = system.local  # filled in place: the rule modules hold this object
+    local.__dict__.update(read_local_schedules(system).__dict__)
     for kind, cls, steps in (
-        ("order", "OrderHolon", (("PLANNABLE", "init()"), ("PLANNED", "plan(): schedule received"))),
+        (
+            "order",
+            "OrderHolon",
+            (("PLANNABLE", "init()"), ("PLANNED", "plan(): schedule received")),
+        ),
         ("equipment", "AssemblyEquipmentHolon", (("IDLE", "init()"),)),
         ("sub-assembly", "SubAssemblyHolon", (("IDLE", "init()"),)),
         ("part", "PartHolon", (("IDLE", "init()"),)),

@@ -102,6 +102,7 @@ class LocalSchedules:
     station_of_holon: dict[str, str] = field(default_factory=dict)
     order_of_holon: dict[str, str] = field(default_factory=dict)
     sub_of_holon: dict[str, str] = field(default_factory=dict)
+    assembly_of_sub: dict[str, str] = field(default_factory=dict)
 
 
 class HolonSystem:
@@ -115,6 +116,8 @@ class HolonSystem:
         self.started: set[str] = set()  # activities whose start was written
         self.waiting_arrivals: dict[str, list[str]] = {}  # cell -> moves waiting to enter it
         self.queries = 0
+        self.running = False  # the simulation is RUNNING (after its start event)
+        self.participants: dict[str, list[tuple[str, str]]] = {}  # op -> (holon, role)
 
     @property
     def now(self) -> float:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
+import pyoxigraph as ox
+
 from lmas_kg import namespaces as ns
 from lmas_kg.holons.bus import MessageBus, StateChanged
 from lmas_kg.holons.sparql import dbl, integer, iri, render, text
@@ -27,6 +29,8 @@ STATE_PREFIX = {
 }
 
 Effect = tuple[str, dict[str, str]]
+_FROM_STATE = ox.NamedNode(ns.HOL + "fromState")
+_EXEC_GRAPH = ox.NamedNode(ns.EXECUTION_GRAPH)
 
 
 def state_iri(kind: str, name: str) -> str:
@@ -50,6 +54,14 @@ class TransitionWriter:
         self.now = now
         self.count = 0
         self.current: dict[str, str] = {}  # holon -> state, as this writer last wrote it
+
+    def _applied_from(self, event: str) -> list[str]:
+        """The from-state of `event` if it was written: one triple-pattern lookup (the same
+        question as `transition_applied_from.rq`, without parsing a query per transition)."""
+        quads = self.store._store.quads_for_pattern(
+            ox.NamedNode(event), _FROM_STATE, None, _EXEC_GRAPH
+        )
+        return [q.object.value for q in quads]
 
     def reset(self) -> None:
         self.count = 0
@@ -83,7 +95,7 @@ class TransitionWriter:
         for name, extra in effects:
             parts.append(render(name, event=iri(event), t=t, **extra))
         self.store.update("\n;\n".join(parts))
-        rows = self.store.select(render("transition_applied_from", event=iri(event)))
+        rows = self._applied_from(event)
         if not rows:
             current = self.store.select(render("holon_state", holon=iri(holon)))
             have = current[0]["state"].value if current else "no state"
@@ -92,7 +104,7 @@ class TransitionWriter:
                 + (f" (expected {expected})" if expected else "")
             )
         self.count = seq
-        from_state = rows[0]["from"].value
+        from_state = rows[0]
         to_state = state_iri(kind, to)
         self.current[holon] = to_state
         self.bus.publish(StateChanged(holon, kind, from_state, to_state, self.now()))

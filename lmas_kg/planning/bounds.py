@@ -11,8 +11,10 @@ Every part is a bound on its own; `lower_bound` returns their maximum and each p
   its earliest start on any capable station type plus the work of everything after it.
 * `work`: at most L stations exist at once (L: the largest set of stations the equipment
   and the cells allow together); each station holds its slot from its setup start to its
-  last operation's end, so L * (C - a0) >= total shortest work + the least total setup
-  time of a set of station types covering every operation (a0: the earliest setup start).
+  last operation's end, so L * (C - a0) >= total shortest work + setups, where the setups
+  are at least those of a set of station types covering every operation, and at least L
+  times the least setup time (N stations fill at most min(N, L) slots, each of which
+  starts with a setup); a0 is the earliest setup start.
 * `equipment-limited`: a station type needing k units of a type with n units has at most
   floor(n / k) instances at once; operations only it can do need its ready time plus
   their work spread over those instances.
@@ -39,10 +41,14 @@ from pyomo.contrib.appsi.solvers import Highs
 
 from lmas_kg.planning.problem import Operation, PlanningProblem, StationKind
 
+
 @dataclass(frozen=True)
 class BoundReport:
     value: float
     parts: dict[str, float] = field(default_factory=dict)
+
+    def __float__(self) -> float:
+        return float(self.value)
 
 
 def lower_bound(
@@ -89,7 +95,7 @@ def max_coexisting_stations(problem: PlanningProblem, kinds: list[StationKind]) 
     res = _solve(m)
     if res.best_objective_bound is None or not math.isfinite(res.best_objective_bound):
         return min(len(problem.allowed_cells), len(problem.units))
-    return int(math.floor(res.best_objective_bound + 1e-6))
+    return math.floor(res.best_objective_bound + 1e-6)
 
 
 def min_cover(option_sets: list[set[str]], weight: dict[str, float]) -> float:
@@ -201,9 +207,10 @@ class _Bounds:
         speed = max((t.speed_m_s for t in self.p.transporters), default=0.0)
         hop = math.inf
         if speed > 0 and len(cells) > 1:
-            hop = min(
-                self.p.distance_m(a, b) for i, a in enumerate(cells) for b in cells[i + 1 :]
-            ) / speed
+            hop = (
+                min(self.p.distance_m(a, b) for i, a in enumerate(cells) for b in cells[i + 1 :])
+                / speed
+            )
         setup = min((k.setup_s for k in self.kinds.values()), default=0.0)
         return min(hop, setup)
 
@@ -265,10 +272,12 @@ class _Bounds:
             return 0.0
         work = sum(self.p_min(o) for o in self.open_ops)
         if self.state.is_empty:
-            setups = min_cover(
-                [{k for k, _ in self.options(o)} for o in self.open_ops],
-                {k: kind.setup_s for k, kind in self.kinds.items()},
-            )
+            sets = [{k for k, _ in self.options(o)} for o in self.open_ops]
+            cover = min_cover(sets, {k: kind.setup_s for k, kind in self.kinds.items()})
+            # N stations use at most min(N, L) slots, each holding a setup: whatever N,
+            # C - a0 >= (W + max(cover, L * least setup)) / L
+            least = min(self.kinds[k].setup_s for s in sets for k in s)
+            setups = max(cover, self.slots * least)
             a0 = min(self.setup_start.values())
         else:
             setups, a0 = 0.0, self.now
@@ -291,11 +300,11 @@ class _Bounds:
         p, ops = self.p, self.open_ops
         pairs = [(o.id, k, t) for o in ops for k, t in self.options(o)]
         m = pyo.ConcreteModel()
-        m.C = pyo.Var(domain=pyo.NonNegativeReals)
+        m.makespan = pyo.Var(domain=pyo.NonNegativeReals)
         m.x = pyo.Var([(o, k) for o, k, _ in pairs], bounds=(0, 1))
         m.y = pyo.Var(list(self.kinds), bounds=(0, 1))
         m.c = pyo.ConstraintList()
-        m.c.add(m.C >= floor_s)
+        m.c.add(m.makespan >= floor_s)
         by_op: dict[str, list[tuple[str, float]]] = {}
         by_kind: dict[str, list[tuple[str, float]]] = {k: [] for k in self.kinds}
         for o, k, t in pairs:
@@ -311,13 +320,11 @@ class _Bounds:
             asm = p.assembly_by_id[a]
             ids = {o.id for o in a_ops}
             total = sum(work[o.id] for o in a_ops)
-            m.c.add(m.C >= self.assembly_start(a, a_ops) + total + self.switches[a])
+            m.c.add(m.makespan >= self.assembly_start(a, a_ops) + total + self.switches[a])
             for o in a_ops:
-                start = sum(
-                    max(self.ready[k], self.est(o)) * m.x[o.id, k] for k, _ in by_op[o.id]
-                )
+                start = sum(max(self.ready[k], self.est(o)) * m.x[o.id, k] for k, _ in by_op[o.id])
                 tail = sum(work[d] for d in asm.descendants[o.id] if d in ids)
-                m.c.add(m.C >= start + work[o.id] + tail)
+                m.c.add(m.makespan >= start + work[o.id] + tail)
         # station time: setup + work held per station type
         held = {
             k: kind.setup_s * (1 if self.state.is_empty else 0) * m.y[k]
@@ -327,19 +334,21 @@ class _Bounds:
         # per equipment type: units' time from their earliest arrival to C
         for etype in sorted({e for kind in self.kinds.values() for e, _ in kind.needs}):
             arrivals = [self.unit_arrival[u.id] for u in p.units_of_type(etype)]
-            capacity = sum(m.C - min(a, floor_s) for a in arrivals)
-            use = [n * held[k] for k, kind in self.kinds.items() for e, n in kind.needs if e == etype]
+            capacity = sum(m.makespan - min(a, floor_s) for a in arrivals)
+            use = [
+                n * held[k] for k, kind in self.kinds.items() for e, n in kind.needs if e == etype
+            ]
             m.c.add(sum(use) <= capacity)
         # per station type: its instance limit, from its ready time on
         for k, kind in self.kinds.items():
             n = self.instances(kind)
             if by_kind[k]:
-                lanes = n * m.C - n * min(self.ready[k], floor_s) * m.y[k]
+                lanes = n * m.makespan - n * min(self.ready[k], floor_s) * m.y[k]
                 m.c.add(sum(t * m.x[o, k] for o, t in by_kind[k]) <= lanes)
         # slots: at most L stations at once
         a0 = min(self.setup_start.values()) if self.state.is_empty else self.now
-        m.c.add(sum(held.values()) <= self.slots * (m.C - min(a0, floor_s)))
-        m.obj = pyo.Objective(expr=m.C)
+        m.c.add(sum(held.values()) <= self.slots * (m.makespan - min(a0, floor_s)))
+        m.obj = pyo.Objective(expr=m.makespan)
         res = _solve(m, time_limit_s)
         bound = res.best_objective_bound
         if bound is None or not math.isfinite(bound):

@@ -20,10 +20,10 @@ Pipeline, all in integer ticks (`problem.TICKS_PER_S`):
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ortools.sat.python import cp_model
@@ -46,6 +46,7 @@ from lmas_kg.planning.schedule import (
 )
 
 BOUND_CALLBACK = False
+SOLVER_PARAMS: dict = {}
 
 # --------------------------------------------------------------------------- instance
 
@@ -101,9 +102,7 @@ class Instance:
         else:
             tdelta = 0
             tt = [0]
-        p = {
-            o.id: {k: ticks(t) for k, t in problem.options(o)} for o in problem.operations
-        }
+        p = {o.id: {k: ticks(t) for k, t in problem.options(o)} for o in problem.operations}
         return cls(
             problem=problem,
             cluster=cluster,
@@ -247,8 +246,6 @@ def greedy(inst: Instance, rng: random.Random | None = None, noise: float = 0.0)
         remaining[a.id] = sum(
             min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
         )
-    for tr in prob.state.history.transports if prob.state.history else []:
-        del tr  # transports already begun are history; transporters' release covers them
 
     def arrival(asm: str, cell: Cell) -> tuple[int, int | None]:
         """Earliest time the assembly can be at `cell`, and the transport start used."""
@@ -466,9 +463,7 @@ def slot_pool(inst: Instance, hint: Solution | None, extra_per_kind: int = 1) ->
     for kind in prob.buildable_kinds:
         if kind.id not in demand:
             continue
-        fit = min(
-            (inst.capacity.get(e, 0) // n for e, n in kind.needs), default=inst.concurrency
-        )
+        fit = min((inst.capacity.get(e, 0) // n for e, n in kind.needs), default=inst.concurrency)
         n = used.get(kind.id, 0) + extra_per_kind
         n = max(used.get(kind.id, 0), min(n, demand[kind.id], max(fit, 1) + 2))
         for _ in range(n):
@@ -544,11 +539,12 @@ class PlanningModel:
         self._build()
 
     # ..................................................................... build
-    def _build(self) -> None:  # noqa: C901 - one model, read top to bottom
+    def _build(self) -> None:
         inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
         frozen = prob.frozen
         fstations = prob.state.stations
         cells_all = sorted(set(inst.cluster) | {fs.cell for fs in fstations.values()})
+        self.frozen_setup: dict[int, int] = {}
         self.present: dict[int, cp_model.IntVar] = {}
         self.zcell: dict[tuple[int, Cell], cp_model.IntVar] = {}
         self.setup_v: dict[int, cp_model.IntVar] = {}
@@ -561,7 +557,9 @@ class PlanningModel:
             if s.frozen_id is not None:
                 fs = fstations[s.frozen_id]
                 pres = m.NewConstant(1)
-                st = m.NewConstant(ticks(fs.setup_start_s, up=False))
+                st_int = ticks(fs.setup_start_s, up=False)
+                st = m.NewConstant(st_int)
+                self.frozen_setup[s.index] = st_int
                 if fs.dissolve_s is not None:
                     dis = m.NewConstant(ticks(fs.dissolve_s))
                 else:
@@ -576,7 +574,7 @@ class PlanningModel:
                 self.col[s.index] = fs.cell[1]
                 z = m.NewConstant(1)
                 self.zcell[(s.index, fs.cell)] = z
-                iv = m.NewIntervalVar(st, dis - st, dis, f"cell{s.index}")
+                iv = m.NewIntervalVar(st_int, dis - st_int, dis, f"cell{s.index}")
                 cell_intervals[fs.cell].append(iv)
             else:
                 pres = m.NewBoolVar(f"p{s.index}")
@@ -614,7 +612,7 @@ class PlanningModel:
             if s.frozen_id is None:
                 by_kind.setdefault(s.kind, []).append(s)
         for lst in by_kind.values():
-            for a, b in zip(lst, lst[1:], strict=False):
+            for a, b in itertools.pairwise(lst):
                 m.AddImplication(self.present[b.index], self.present[a.index])
                 m.Add(self.setup_v[a.index] <= self.setup_v[b.index]).OnlyEnforceIf(
                     self.present[b.index]
@@ -626,7 +624,6 @@ class PlanningModel:
                 for s in self.slots:
                     if s.frozen_id is not None:
                         fs = fstations[s.frozen_id]
-                        n = sum(1 for u in fs.equipment if prob.unit_types_all.get(u) == e)
                         n = sum(
                             1
                             for u in fs.equipment
@@ -634,7 +631,7 @@ class PlanningModel:
                         )
                         if n == 0:
                             continue
-                        st, dis = self.setup_v[s.index], self.dissolve_v[s.index]
+                        st, dis = self.frozen_setup[s.index], self.dissolve_v[s.index]
                         ivs.append(m.NewIntervalVar(st, dis - st, dis, ""))
                         dem.append(n)
                         continue
@@ -688,8 +685,9 @@ class PlanningModel:
         slot_intervals: dict[int, list] = {s.index: [] for s in self.slots}
         slots_of_kind: dict[str, list[Slot]] = {}
         for s in self.slots:
-            if s.frozen_id is None or fstations[s.frozen_id].accepts_new_work and (
-                fstations[s.frozen_id].dissolve_s is None
+            if s.frozen_id is None or (
+                fstations[s.frozen_id].accepts_new_work
+                and (fstations[s.frozen_id].dissolve_s is None)
             ):
                 slots_of_kind.setdefault(s.kind, []).append(s)
         frozen_slot = {s.frozen_id: s.index for s in self.slots if s.frozen_id is not None}
@@ -869,7 +867,7 @@ class PlanningModel:
             self._hint(self.op_col[op.id], cell[1])
         for a in prob.assemblies:
             seq = sol.sequence[a.id]
-            pairs = {("", seq[0]), (seq[-1], "")} | set(zip(seq, seq[1:], strict=False))
+            pairs = {("", seq[0]), (seq[-1], "")} | set(itertools.pairwise(seq))
             for (aid, x, y), lit in self.arcs.items():
                 if aid == a.id:
                     self._hint(lit, 1 if (x, y) in pairs else 0)
@@ -901,14 +899,20 @@ class PlanningModel:
         tracker: ProgressTracker | None = None,
         log: bool = False,
         seed: int = 0,
+        params: dict | None = None,
     ) -> CpResult:
         solver = cp_model.CpSolver()
         solver.parameters.max_time_in_seconds = max(0.1, time_limit_s)
         solver.parameters.num_workers = threads
         solver.parameters.random_seed = seed
         solver.parameters.log_search_progress = log
+        for k, v in (SOLVER_PARAMS | (params or {})).items():
+            if isinstance(v, list):
+                getattr(solver.parameters, k).extend(v)
+            else:
+                setattr(solver.parameters, k, v)
         if tracker is not None and BOUND_CALLBACK:
-            solver.best_bound_callback = lambda b: tracker.bound(seconds(int(math.ceil(b))))
+            solver.best_bound_callback = lambda b: tracker.bound(seconds(math.ceil(b)))
         cb = _Callback(tracker)
         t0 = time.monotonic()
         status = solver.Solve(self.m, cb)
@@ -917,7 +921,7 @@ class PlanningModel:
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             return CpResult(None, name, 0, wall, cb.times)
         return CpResult(
-            self.extract(solver), name, int(math.ceil(solver.BestObjectiveBound())), wall, cb.times
+            self.extract(solver), name, math.ceil(solver.BestObjectiveBound()), wall, cb.times
         )
 
     def extract(self, solver: cp_model.CpSolver) -> Solution:
@@ -1069,7 +1073,7 @@ def realise(
     jobs = []
     for a in prob.assemblies:
         seq = sol.sequence[a.id]
-        for x, y in zip(seq, seq[1:], strict=False):
+        for x, y in itertools.pairwise(seq):
             if y in prob.frozen:
                 continue
             cx = sol.stations[sol.op_station[x]].cell
@@ -1218,46 +1222,48 @@ def search(
     tracker: ProgressTracker | None = None,
     seed: int = 0,
     log: bool = False,
-    tighten_share: float = 0.15,
+    tighten_share: float = 0.3,
+    mode: str = "mono",
+    after_first=None,
 ) -> SearchResult:
-    """Greedy hint, CP-SAT over the slot pool, exact-travel tightening; best valid plan."""
+    """Greedy hint, CP-SAT over the slot pool (LNS or monolithic), exact-travel tightening."""
     tracker = tracker or ProgressTracker()
     t0 = time.monotonic()
     notes: list[str] = []
     inst = Instance.build(problem)
     tracker.set_phase("greedy")
-    hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.05 * time_limit_s + 0.2))
+    hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.04 * time_limit_s + 0.2))
     if hint is None:
         return SearchResult(None, None, 0, "infeasible", None, None, ["greedy found no plan"])
     best = hint
     best_sched = realise(inst, hint).schedule
     tracker.solution(best_sched.makespan_s, "greedy")
     notes.append(f"greedy makespan {best_sched.makespan_s:.1f} s")
+    if after_first is not None:
+        after_first()  # e.g. the lower bounds, once a first schedule is in hand
     slots = slot_pool(inst, hint)
     mapping = map_hint(inst, slots, hint)
     model = PlanningModel(inst, slots, horizon=hint.makespan)
-    if mapping is not None:
-        model.add_hint(hint, mapping)
-    remaining = time_limit_s - (time.monotonic() - t0)
     tracker.set_phase("search")
-    main_share = 1.0 - tighten_share
-    res = model.solve(remaining * main_share, threads, tracker, log=log, seed=seed)
-    notes.append(
-        f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots, bound {res.bound}"
-    )
-    bound = res.bound if res.solution is not None else 0
-    optimal = res.status == "OPTIMAL"
-    if res.solution is not None:
-        r = realise(inst, res.solution)
+    deadline = t0 + time_limit_s * (1.0 - tighten_share)
+    optimal = False
+    if mode == "lns" and mapping is not None:
+        sol, stats = lns(model, hint, mapping, deadline, threads, tracker, seed)
+        notes.append(f"lns: {stats}")
+    else:
+        if mapping is not None:
+            model.add_hint(hint, mapping)
+        res = model.solve(deadline - time.monotonic(), threads, tracker, log=log, seed=seed)
+        notes.append(f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
+        sol = res.solution
+        optimal = res.status == "OPTIMAL"
+    if sol is not None:
+        r = realise(inst, sol)
         if r.schedule.makespan_s <= best_sched.makespan_s + 1e-9:
-            best, best_sched = res.solution, r.schedule
-    if res.status == "INFEASIBLE":
-        # the hint is feasible for the model, so this only happens when the hint was not
-        # mappable; the greedy plan stands
-        notes.append("cp-sat model infeasible with this pool; keeping the greedy plan")
+            best, best_sched = sol, r.schedule
     # exact travel: fix unit sequences and cells, re-optimise timing and assignment
     remaining = time_limit_s - (time.monotonic() - t0)
-    if remaining > 0.5 and not (optimal and tighten_share <= 0):
+    if remaining > 0.3:
         tracker.set_phase("exact-travel")
         better = tighten(inst, best, remaining, threads, tracker, seed)
         if better is not None:
@@ -1267,19 +1273,187 @@ def search(
                     f"exact travel: {best_sched.makespan_s:.1f} -> {sched2.makespan_s:.1f} s"
                 )
                 best, best_sched = sol2, sched2
-                optimal = False
-    status = "optimal" if optimal and best.makespan <= bound else "feasible"
-    if not optimal and time.monotonic() - t0 >= time_limit_s - 0.05:
-        status = "timeout" if res.solution is None and best is hint else "feasible"
     return SearchResult(
         best,
         best_sched,
-        bound,
-        status,
+        0,
+        "feasible",
         tracker.first_solution_s,
         tracker.best_solution_s,
-        notes,
+        notes + ([] if not optimal else ["restricted model solved to optimality"]),
     )
+
+
+LNS_PARAMS = {"cp_model_probing_level": 0, "symmetry_level": 0}
+
+
+def lns(
+    model: PlanningModel,
+    hint: Solution,
+    mapping: dict[int, int],
+    deadline: float,
+    threads: int,
+    tracker: ProgressTracker | None,
+    seed: int = 0,
+) -> tuple[Solution | None, str]:
+    """Large-neighbourhood search over the full model.
+
+    Each step fixes the station (slot) choice of every operation outside a neighbourhood
+    (a time window, one or two assemblies, or the operations of a few stations), keeps all
+    times free, and lets CP-SAT re-optimise from a complete hint; improvements are kept
+    and the neighbourhood size adapts to how quickly the steps close.
+    """
+    inst, prob = model.inst, model.inst.problem
+    rng = random.Random(seed)
+    # step 0: complete the greedy hint by fixing every assignment to it
+    fixed_all = {
+        k: (1 if mapping[hint.op_station[k[0]]] == k[1] else 0)
+        for k in model.assign
+        if k[0] not in prob.frozen
+    }
+    values, sol, status = _lns_step(model, None, fixed_all, {}, 3.0, threads, hint, mapping)
+    step_limit = 1.5
+    if values is None:
+        return None, "hint completion failed"
+    cur_obj = sol.makespan
+    if tracker is not None:
+        tracker.solution(seconds(cur_obj))
+    open_ops = [o.id for o in prob.open_operations]
+    size = max(4, min(len(open_ops) // 4, 14))
+    steps = improved = 0
+    kinds_of = {o: set(inst.p[o]) for o in open_ops}
+    while time.monotonic() < deadline - 0.2:
+        steps += 1
+        kind = rng.choice(("window", "window", "window", "assembly", "station"))
+        starts = {o: values[model.start[o].Index()] for o in open_ops}
+        t1 = -1
+        if kind == "window":
+            o0 = rng.choice(open_ops)
+            order = sorted(open_ops, key=lambda o: abs(starts[o] - starts[o0]))
+            relax = set(order[:size])
+            t1 = min(starts[o] for o in relax)
+        elif kind == "assembly":
+            asms = list(prob.assemblies)
+            rng.shuffle(asms)
+            relax = set()
+            for a in asms:
+                relax |= {o for o in a.operations if o not in prob.frozen}
+                if len(relax) >= size:
+                    break
+        else:
+            used = sorted(
+                {si for (o, si), y in model.assign.items() if o in starts and values[y.Index()]}
+            )
+            rng.shuffle(used)
+            relax = set()
+            for si in used:
+                relax |= {
+                    o
+                    for (o, sj), y in model.assign.items()
+                    if sj == si and o in starts and values[y.Index()]
+                }
+                if len(relax) >= size:
+                    break
+        fixed = {
+            k: values[y.Index()]
+            for k, y in model.assign.items()
+            if k[0] not in relax and k[0] not in prob.frozen
+        }
+        free_kinds = set().union(*(kinds_of[o] for o in relax)) if relax else set()
+        fixed_slots = {
+            s.index: values[model.present[s.index].Index()]
+            for s in model.slots
+            if s.frozen_id is None and s.kind not in free_kinds
+        }
+        # keep the order of the operations that stay: per station and per assembly
+        chains: list[tuple[str, str]] = []
+        per_slot: dict[int, list[str]] = {}
+        for (o, si), y in model.assign.items():
+            if o in starts and o not in relax and values[y.Index()]:
+                per_slot.setdefault(si, []).append(o)
+        for lst in per_slot.values():
+            lst.sort(key=lambda o: starts[o])
+            chains.extend(itertools.pairwise(lst))
+        for o_list in sol.sequence.values():
+            keep = [o for o in o_list if o in starts and o not in relax]
+            chains.extend(itertools.pairwise(keep))
+        fixed_cells = {k: values[z.Index()] for k, z in model.zcell.items() if k[0] in fixed_slots}
+        # everything that starts before the window stays exactly where it is
+        pinned = {o: starts[o] for o in open_ops if o not in relax and starts[o] < t1}
+        limit = min(step_limit, deadline - time.monotonic())
+        if limit < 0.1:
+            break
+        v2, sol2, status = _lns_step(
+            model,
+            values,
+            fixed,
+            fixed_slots,
+            limit,
+            threads,
+            chains=chains,
+            cells=fixed_cells,
+            pinned=pinned,
+        )
+        if v2 is not None and sol2.makespan <= cur_obj:
+            if sol2.makespan < cur_obj:
+                improved += 1
+                if tracker is not None:
+                    tracker.solution(seconds(sol2.makespan))
+            values, sol, cur_obj = v2, sol2, sol2.makespan
+        size = min(len(open_ops), size + 1) if status == "OPTIMAL" else max(3, size - 1)
+    return sol, f"{steps} steps, {improved} improving, final size {size}"
+
+
+def _lns_step(
+    model: PlanningModel,
+    values: list[int] | None,
+    fixed: dict[tuple[str, int], int],
+    fixed_slots: dict[int, int],
+    limit: float,
+    threads: int,
+    hint: Solution | None = None,
+    mapping: dict[int, int] | None = None,
+    chains: list[tuple[str, str]] = (),
+    cells: dict[tuple[int, Cell], int] | None = None,
+    pinned: dict[str, int] | None = None,
+):
+    m2 = model.m.Clone()
+    m2.ClearHints()
+    for a, b in chains:
+        sb = m2.GetIntVarFromProtoIndex(model.start[b].Index())
+        ea = m2.GetIntVarFromProtoIndex(model.end[a].Index())
+        m2.Add(sb >= ea)
+    for o, v in (pinned or {}).items():
+        m2.Add(m2.GetIntVarFromProtoIndex(model.start[o].Index()) == v)
+    for (si, c), v in (cells or {}).items():
+        z = model.zcell[(si, c)]
+        if isinstance(z, cp_model.IntVar) and z.Index() >= 0:
+            m2.Add(m2.GetIntVarFromProtoIndex(z.Index()) == v)
+    for k, v in fixed.items():
+        m2.Add(m2.GetIntVarFromProtoIndex(model.assign[k].Index()) == v)
+    for si, v in fixed_slots.items():
+        m2.Add(m2.GetIntVarFromProtoIndex(model.present[si].Index()) == v)
+    if values is not None:
+        for i, v in enumerate(values):
+            m2.AddHint(m2.GetIntVarFromProtoIndex(i), v)
+    elif hint is not None and mapping is not None:
+        saved = model.m
+        model.m = m2
+        try:
+            model.add_hint(hint, mapping)
+        finally:
+            model.m = saved
+    solver = cp_model.CpSolver()
+    solver.parameters.max_time_in_seconds = max(0.05, limit)
+    solver.parameters.num_workers = threads
+    for k, v in LNS_PARAMS.items():
+        setattr(solver.parameters, k, v)
+    st = solver.Solve(m2)
+    name = solver.StatusName(st)
+    if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return None, None, name
+    vals = list(solver.ResponseProto().solution)
+    return vals, model.extract(solver), name
 
 
 def tighten(
@@ -1346,8 +1520,8 @@ def chain_bound_s(problem: PlanningProblem) -> float:
             us = problem.units_of_type(e)
             nearest = min(
                 (
-                    u.release_s + min(problem.travel_s(u.speed_m_s, u.cell, c) for c in
-                                      problem.allowed_cells)
+                    u.release_s
+                    + min(problem.travel_s(u.speed_m_s, u.cell, c) for c in problem.allowed_cells)
                     for u in us
                 ),
                 default=0.0,
@@ -1372,15 +1546,15 @@ def chain_bound_s(problem: PlanningProblem) -> float:
         if not open_ops:
             best = max(best, done_end)
             continue
-        firsts = [
-            o for o in open_ops if all(q in frozen for q in a.predecessors[o])
-        ]
+        firsts = [o for o in open_ops if all(q in frozen for q in a.predecessors[o])]
         start = min(
             max(
                 problem.operation_by_id[o].release_s,
                 done_end,
-                min(first_ready.get(t, math.inf) for t, _ in problem.options(
-                    problem.operation_by_id[o])),
+                min(
+                    first_ready.get(t, math.inf)
+                    for t, _ in problem.options(problem.operation_by_id[o])
+                ),
             )
             for o in firsts
         )
@@ -1389,10 +1563,6 @@ def chain_bound_s(problem: PlanningProblem) -> float:
     if math.isfinite(earliest) and inst.concurrency > 0:
         best = max(best, earliest + total_work / inst.concurrency)
     return best
-
-
-def _unused(*_: Iterable) -> None:  # pragma: no cover - keeps imports honest
-    return None
 
 
 __all__ = [

@@ -265,9 +265,9 @@ class PlanningState:
         for u in case.equipment:
             last: tuple[Cell, float] | None = None
             for s in stations.values():
-                if u.id in s.equipment and s.dissolve_s is not None:
-                    if last is None or s.dissolve_s > last[1]:
-                        last = (s.cell, s.dissolve_s)
+                later = last is None or (s.dissolve_s or 0.0) > last[1]
+                if u.id in s.equipment and s.dissolve_s is not None and later:
+                    last = (s.cell, s.dissolve_s)
             if last is not None:
                 positions[u.id] = last
         # transporters: where their last begun transport ends
@@ -295,9 +295,7 @@ class PlanningState:
 def _inbound_is_last(schedule: Schedule, op, cell) -> bool:
     """True when the transport into `op`'s cell is the assembly's last one before `op`."""
     prev = [
-        t
-        for t in schedule.transports
-        if t.assembly == op.assembly and t.end_s <= op.start_s + 1e-9
+        t for t in schedule.transports if t.assembly == op.assembly and t.end_s <= op.start_s + 1e-9
     ]
     if not prev:
         return False
@@ -345,9 +343,7 @@ class PlanningProblem:
             )
             for s in case.station_types
         )
-        windows = {
-            o.id: (o.earliest_start_s, o.latest_finish_s) for o in case.orders.orders
-        }
+        windows = {o.id: (o.earliest_start_s, o.latest_finish_s) for o in case.orders.orders}
         ops: list[Operation] = []
         asms: list[Assembly] = []
         for inst in case.assemblies():
@@ -370,9 +366,7 @@ class PlanningProblem:
                         oid, inst.id, inst.order, spec.operation_type, tuple(options), op_release
                     )
                 )
-            prec = tuple(
-                (inst.operation_id(a), inst.operation_id(b)) for a, b in atype.precedence
-            )
+            prec = tuple((inst.operation_id(a), inst.operation_id(b)) for a, b in atype.precedence)
             asms.append(Assembly(inst.id, inst.assembly_type, inst.order, ids, prec, release))
         units: list[Unit] = []
         transporters: list[Unit] = []

@@ -17,7 +17,7 @@ from typing import Any
 
 
 class Timer:
-    __slots__ = ("at", "fn", "args", "cancelled")
+    __slots__ = ("args", "at", "cancelled", "fn")
 
     def __init__(self, at: float, fn: Callable[..., Any], args: tuple[Any, ...]):
         self.at = at

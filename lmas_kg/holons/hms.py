@@ -1,0 +1,108 @@
+"""HMS holon: the snapshot of every holon's state and data, from the graph alone (R48),
+and the operator services on order holons (R35, thesis figure 45): pause, unpause,
+replan and update_schedule."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lmas_kg import namespaces as ns
+from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.sparql import render, value
+from lmas_kg.holons.transitions import state_iri, state_name
+from lmas_kg.store import KnowledgeStore
+
+
+@dataclass(frozen=True)
+class HolonView:
+    holon: str
+    kind: str  # the HOLLONTO class's local name, e.g. "StationHolon"
+    id: str
+    controls: str | None
+    state: str | None  # e.g. "IDLE"
+    location: str | None  # cell IRI of the controlled thing, when known
+    since_s: float | None  # time of its last transition
+
+
+def snapshot(store: KnowledgeStore) -> dict[str, HolonView]:
+    """Every holon of the execution graph by IRI, read with one SPARQL query."""
+    out: dict[str, HolonView] = {}
+    for r in store.select(render("snapshot")):
+        holon = value(r["holon"])
+        state = value(r.get("state"))
+        since = value(r.get("since"))
+        out[holon] = HolonView(
+            holon=holon,
+            kind=value(r["class"]).rsplit("#", 1)[-1],
+            id=value(r["id"]),
+            controls=value(r.get("controls")),
+            state=None if state is None else state_name(state),
+            location=value(r.get("location")),
+            since_s=None if since is None else float(since),
+        )
+    return out
+
+
+# -- services (R35) -------------------------------------------------------------
+
+
+def _order_holon(system: HolonSystem, order_id: str) -> tuple[str, str]:
+    order = ns.instance_iri("order", order_id)
+    for holon, o in system.local.order_of_holon.items():
+        if o == order:
+            return holon, order
+    raise KeyError(f"no order holon for {order_id!r}")
+
+
+def _running_ops(system: HolonSystem, order: str) -> list[str]:
+    return [op for op in list(system.world.running) if system.local.ops[op].order == order]
+
+
+def _subs(system: HolonSystem, order: str) -> list[str]:
+    local = system.local
+    return [
+        local.ops[local.assembly_ops[a][0]].sub_holon for a in local.order_assemblies.get(order, [])
+    ]
+
+
+def pause(system: HolonSystem, order_id: str) -> None:
+    """pause(): the order holds; its running operations are suspended (station PAUSED), its
+    waiting sub-assemblies PAUSED; nothing new starts until `unpause`."""
+    holon, order = _order_holon(system, order_id)
+    system.fire(holon, "order", "PAUSED", "pause(): operator", expected="IN_PROCESS")
+    for op in _running_ops(system, order):
+        o = system.local.ops[op]
+        system.fire(o.station_holon, "station", "PAUSED", f"pause(): {o.id}", expected="IN_PROCESS")
+        system.world.hold(op)
+    idle = state_iri("sub-assembly", "IDLE")
+    for sub in _subs(system, order):
+        if system.writer.current.get(sub) == idle:
+            system.fire(sub, "sub-assembly", "PAUSED", "pause(): operator", expected="IDLE")
+
+
+def unpause(system: HolonSystem, order_id: str) -> None:
+    holon, order = _order_holon(system, order_id)
+    paused = state_iri("sub-assembly", "PAUSED")
+    for sub in _subs(system, order):
+        if system.writer.current.get(sub) == paused:
+            system.fire(sub, "sub-assembly", "IDLE", "unpause(): operator", expected="PAUSED")
+    for op in list(system.world.held):
+        o = system.local.ops[op]
+        if o.order == order:
+            system.fire(o.station_holon, "station", "IN_PROCESS", f"unpause(): {o.id}")
+            system.world.release(op)
+    system.fire(holon, "order", "IN_PROCESS", "unpause(): operator", expected="PAUSED")
+
+
+def replan(system: HolonSystem, order_id: str) -> None:
+    """replan(): the order waits for an updated schedule (IN_REPLAN); running operations
+    finish, nothing new starts."""
+    holon, _ = _order_holon(system, order_id)
+    system.fire(holon, "order", "IN_REPLAN", "replan(): operator")
+
+
+def update_schedule(system: HolonSystem, order_id: str) -> None:
+    """update_schedule(): the order has its schedule again (PLANNED) and resumes. The plan
+    in force stays the plan graph's; a reorganisation replaces that graph first."""
+    holon, _ = _order_holon(system, order_id)
+    system.fire(holon, "order", "PLANNED", "update_schedule(): operator", expected="IN_REPLAN")

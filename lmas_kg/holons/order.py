@@ -1,0 +1,128 @@
+"""Order holon (figures 36a, 40, 45): drives the execution of its operations.
+
+An operation starts only when `order_ready_operations.rq` says so: its station IDLE, its
+sub-assembly in place, its parts in place, never before the planned start (SA12). The
+holon re-asks whenever something that condition watches changes: the planned start is
+reached, a station becomes IDLE, a sub-assembly arrives, the order is unpaused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from lmas_kg.holons import part
+from lmas_kg.holons.bus import PlannedTimeReached, ProcessingDone, StateChanged
+from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.sparql import dbl, iri, iris, value
+from lmas_kg.holons.transitions import state_iri
+
+EPS = 1e-9
+STATION_IDLE = state_iri("station", "IDLE")
+SUB_IDLE = state_iri("sub-assembly", "IDLE")
+ORDER_PLANNED = state_iri("order", "PLANNED")
+ORDER_IN_PROCESS = state_iri("order", "IN_PROCESS")
+ORDER_PAUSED = state_iri("order", "PAUSED")
+
+
+def next_unstarted(system: HolonSystem, ops: Iterable[str]) -> list[str]:
+    """The first not yet started of `ops` (planned order), if its planned start is reached:
+    the only one of them `order_ready_operations.rq` could accept now."""
+    for op in ops:
+        if op not in system.started:
+            return [op] if system.local.ops[op].start <= system.now + EPS else []
+    return []
+
+
+def try_start(system: HolonSystem, candidates: Iterable[str]) -> None:
+    todo = [c for c in candidates if c not in system.started]
+    if not todo:
+        return
+    rows = system.select("order_ready_operations", candidates=iris(todo), now=dbl(system.now + EPS))
+    for row in rows:
+        start_operation(system, value(row["op"]))
+
+
+def start_operation(system: HolonSystem, op_iri: str) -> None:
+    op = system.local.ops[op_iri]
+    system.started.add(op_iri)
+    if system.writer.current.get(op.order_holon) == ORDER_PLANNED:
+        system.fire(op.order_holon, "order", "IN_PROCESS", f"planned and running: {op.id}")
+    system.fire(
+        op.station_holon,
+        "station",
+        "IN_PROCESS",
+        f"execute {op.id}",
+        expected="IDLE",
+        effects=[
+            ("record_start", {"activity": iri(op_iri)}),
+            ("set_location", {"thing": iri(op.sub), "cell": iri(op.cell)}),
+        ],
+    )
+    rows = system.select("operation_participants", op=iri(op_iri))
+    participants = [(value(r["holon"]), value(r["role"])) for r in rows]
+    system.participants[op_iri] = participants
+    for holon, role in participants:
+        if role == "unit":
+            system.fire(holon, "equipment", "IN_PROCESS", f"execute {op.id}", expected="SETUP")
+        else:
+            part.under_process(system, holon, op.id)
+    system.world.process(op_iri)
+
+
+def finish_operation(system: HolonSystem, op_iri: str) -> None:
+    op = system.local.ops[op_iri]
+    system.fire(
+        op.station_holon,
+        "station",
+        "IDLE",
+        f"{op.id} done",
+        expected="IN_PROCESS",
+        effects=[("record_end", {"activity": iri(op_iri)})],
+    )
+    for holon, role in system.participants.pop(op_iri, []):
+        if role == "unit":
+            system.fire(holon, "equipment", "SETUP", f"{op.id} done", expected="IN_PROCESS")
+        else:
+            part.assemble(system, holon, op.id)
+    if system.ask("assembly_done", assembly=iri(op.assembly)):
+        system.fire(op.sub_holon, "sub-assembly", "ASSEMBLED", f"assemble(): {op.id} was the last")
+    if system.ask("order_done", order=iri(op.order)):
+        system.fire(op.order_holon, "order", "DONE", f"all operations done ({op.id} last)")
+    try_start(system, next_unstarted(system, system.local.assembly_ops[op.assembly]))
+
+
+def order_operations(system: HolonSystem, order: str) -> list[str]:
+    local = system.local
+    return [o for a in local.order_assemblies.get(order, []) for o in local.assembly_ops[a]]
+
+
+def register(system: HolonSystem) -> None:
+    local = system.local
+
+    def planned(e: PlannedTimeReached) -> None:
+        if e.what == "operation":
+            try_start(system, [e.subject])
+
+    def changed(e: StateChanged) -> None:
+        if e.kind == "station" and e.to_state == STATION_IDLE:
+            st = local.station_of_holon.get(e.holon)
+            if st is not None:
+                try_start(system, next_unstarted(system, local.stations[st].ops))
+        elif e.kind == "sub-assembly" and e.to_state == SUB_IDLE:
+            sub = local.sub_of_holon.get(e.holon)
+            if sub is not None:
+                try_start(
+                    system, next_unstarted(system, local.assembly_ops[local.assembly_of_sub[sub]])
+                )
+        elif e.kind == "order" and (
+            (e.to_state == ORDER_IN_PROCESS and e.from_state != ORDER_PLANNED)
+            or e.to_state == ORDER_PLANNED
+        ):
+            order = local.order_of_holon.get(e.holon)
+            if order is not None:
+                for a in local.order_assemblies.get(order, []):
+                    try_start(system, next_unstarted(system, local.assembly_ops[a]))
+
+    system.subscribe(PlannedTimeReached, planned)
+    system.subscribe(StateChanged, changed)
+    system.subscribe(ProcessingDone, lambda e: finish_operation(system, e.operation))

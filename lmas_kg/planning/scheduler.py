@@ -1,0 +1,134 @@
+"""The scheduler holon's entry point: a case (and optionally a state) in, a Schedule out.
+
+`plan` builds the planning problem, says in domain terms why it cannot be planned when
+that is known up front, computes the lower bounds, runs the CP-SAT search
+(`lmas_kg.planning.cpsat`) and answers with the schedule JSON of planning.md.
+
+Status:
+- `optimal`: the makespan equals the proven lower bound;
+- `feasible`: a valid schedule, not proven optimal (the gap says how far it may be);
+- `timeout`: the time limit passed before any schedule was found;
+- `infeasible`: no schedule can exist; `reasons` (an extra field) says why.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from lmas_kg.knowledge.case import Case
+from lmas_kg.planning import cpsat
+from lmas_kg.planning.problem import PlanningProblem, PlanningState
+from lmas_kg.planning.progress import ProgressCallback, ProgressTracker
+from lmas_kg.planning.schedule import Schedule
+
+log = logging.getLogger(__name__)
+
+SOLVER_NAME = "ortools-cpsat"
+
+
+def lower_bound_s(
+    problem: PlanningProblem, time_limit_s: float = 10.0
+) -> tuple[float, dict[str, float]]:
+    """The best proven lower bound (seconds) and each source's value.
+
+    Sources: the chain/work bound of `cpsat.chain_bound_s`, and every part of
+    `bounds.lower_bound` (Pyomo + HiGHS: chain, work, equipment-limited, assignment LP)
+    when that module is present.
+    """
+    found: dict[str, float] = {"cpsat-chain": cpsat.chain_bound_s(problem)}
+    try:
+        from lmas_kg.planning import bounds  # written alongside the exact MILP
+    except ImportError:
+        bounds = None
+    if bounds is not None and hasattr(bounds, "lower_bound"):
+        try:
+            report = bounds.lower_bound(problem, time_limit_s=time_limit_s)
+            parts = getattr(report, "parts", None) or {"bounds": float(report)}
+            found.update({k: float(v) for k, v in parts.items()})
+        except Exception as exc:  # a bound is an extra; never let it sink a plan
+            log.warning("bounds.lower_bound failed: %s", exc)
+    return max(found.values()), found
+
+
+def plan(
+    case: Case,
+    *,
+    time_limit_s: float,
+    threads: int = 2,
+    state: PlanningState | None = None,
+    progress: ProgressCallback | None = None,
+    seed: int = 0,
+) -> Schedule:
+    """Plan `case` (from `state`, default from scratch) within `time_limit_s` seconds."""
+    t0 = time.monotonic()
+    tracker = ProgressTracker(progress)
+    solver = {"name": SOLVER_NAME, "version": cpsat.solver_version()}
+    problem = PlanningProblem.from_case(case, state)
+    reasons = problem.infeasibility_reasons()
+    if reasons:
+        return Schedule(
+            case=case.name,
+            status="infeasible",
+            makespan_s=None,
+            lower_bound_s=None,
+            gap=None,
+            solve_time_s=round(time.monotonic() - t0, 3),
+            solver=solver,
+            extra={"reasons": reasons},
+        )
+    found: dict[str, object] = {}
+
+    def bounds_now() -> None:
+        lb_, sources_ = lower_bound_s(problem, time_limit_s=max(1.0, min(15.0, 0.2 * time_limit_s)))
+        found["lb"], found["sources"] = lb_, sources_
+        tracker.bound(lb_, "bounds")
+
+    budget = max(0.5, time_limit_s - (time.monotonic() - t0))
+    result = cpsat.search(
+        problem,
+        time_limit_s=budget,
+        threads=threads,
+        tracker=tracker,
+        seed=seed,
+        after_first=bounds_now,
+    )
+    if "lb" not in found:
+        bounds_now()
+    lb, sources = float(found["lb"]), dict(found["sources"])
+    elapsed = round(time.monotonic() - t0, 3)
+    if result.schedule is None:
+        status = "infeasible" if result.status == "infeasible" else "timeout"
+        return Schedule(
+            case=case.name,
+            status=status,
+            makespan_s=None,
+            lower_bound_s=round(lb, 3),
+            gap=None,
+            solve_time_s=elapsed,
+            solver=solver,
+            extra={"reasons": result.log or ["no schedule found within the time limit"]},
+        )
+    sched = result.schedule
+    makespan = sched.makespan_s
+    lb = min(lb, makespan)  # a bound above a valid schedule would be a bug in a bound
+    gap = 0.0 if makespan <= 0 else max(0.0, (makespan - lb) / makespan)
+    sched.status = "optimal" if gap <= 1e-9 else "feasible"
+    sched.lower_bound_s = round(lb, 3)
+    sched.gap = round(gap, 6)
+    sched.solve_time_s = elapsed
+    sched.solver = solver
+    sched.extra = {
+        "search": {
+            "first_solution_s": _r(result.first_solution_s),
+            "best_solution_s": _r(result.best_solution_s),
+            "bounds": {k: round(v, 3) for k, v in sources.items()},
+            "notes": result.log,
+        }
+    }
+    tracker.bound(lb, "done")
+    return sched
+
+
+def _r(x: float | None) -> float | None:
+    return None if x is None else round(x, 3)

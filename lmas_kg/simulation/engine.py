@@ -1,0 +1,106 @@
+"""An execution: the holons (rules over the store) and the physical world on one clock.
+
+`Execution(store, case)` expects the case in the knowledge graph and the schedule in the
+plan graph. `start()` lets the broker configure the holons; `run()` runs to the end (or a
+time, or until `pause()`); `reset()` forgets the execution; `set_time(t)` jumps to a
+simulated time (forward: runs up to it as fast as possible; backward: reset and replay).
+"""
+
+from __future__ import annotations
+
+import time
+
+from lmas_kg import namespaces as ns
+from lmas_kg.holons import broker, equipment, order, part, station, subassembly
+from lmas_kg.holons.bus import SimulationStarted
+from lmas_kg.holons.context import HolonSystem
+from lmas_kg.knowledge.case import Case
+from lmas_kg.simulation.clock import Clock
+from lmas_kg.simulation.noise import NoiseModel
+from lmas_kg.simulation.physics import World
+from lmas_kg.store import KnowledgeStore
+
+RULE_MODULES = (order, station, equipment, subassembly, part)
+
+
+class Execution:
+    def __init__(
+        self,
+        store: KnowledgeStore,
+        case: Case,
+        *,
+        noise: NoiseModel | None = None,
+        speed: float | None = None,
+    ) -> None:
+        self.store = store
+        self.case = case
+        self.noise = noise
+        self.clock = Clock(speed)
+        self.wall_time_s = 0.0
+        self._build()
+
+    def _build(self) -> None:
+        self.world = World(self.clock, self.case, self.noise)
+        self.system = HolonSystem(self.store, self.clock, self.world)
+        self.system.subscribe(SimulationStarted, self._running)
+        for module in RULE_MODULES:
+            module.register(self.system)
+        self.configured = False
+
+    def _running(self, _: SimulationStarted) -> None:
+        self.system.running = True
+
+    # -- control (R41) ---------------------------------------------------------
+
+    def start(self) -> None:
+        """Configure the holons from the plan (broker) and put the simulation start at 0."""
+        if self.configured:
+            return
+        t0 = time.perf_counter()
+        self.store.clear_graph(ns.EXECUTION_GRAPH)
+        self.clock.at(0.0, self.system.bus.publish, SimulationStarted(0.0))
+        self.world.bind(self.system.local, self.system.bus.publish)
+        broker.configure(self.system)
+        self.configured = True
+        self.wall_time_s += time.perf_counter() - t0
+
+    def run(self, until: float | None = None) -> None:
+        self.start()
+        t0 = time.perf_counter()
+        try:
+            self.clock.run(until)
+        finally:
+            self.wall_time_s += time.perf_counter() - t0
+
+    def pause(self) -> None:
+        self.clock.pause()
+
+    def reset(self) -> None:
+        self.clock.reset()
+        self.store.clear_graph(ns.EXECUTION_GRAPH)
+        self.wall_time_s = 0.0
+        self._build()
+
+    def set_time(self, t: float) -> None:
+        if t < self.clock.now:
+            self.reset()
+        self.start()
+        t0 = time.perf_counter()
+        try:
+            self.clock.advance_to(t)
+        finally:
+            self.wall_time_s += time.perf_counter() - t0
+
+    # -- state -----------------------------------------------------------------
+
+    @property
+    def now(self) -> float:
+        return self.clock.now
+
+    @property
+    def finished(self) -> bool:
+        return self.configured and self.clock.next_time() is None
+
+    @property
+    def transitions(self) -> int:
+        return self.system.writer.count

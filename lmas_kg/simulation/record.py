@@ -1,0 +1,201 @@
+"""The run record (`execution.json`, ../shared/spec/execution.md) and the executed schedule.
+
+Operations' executed times are read from the execution graph (what the holons wrote);
+stations as formed, equipment moves and transports as driven come from the physical
+world's own account. `executed` has the schedule JSON's shape, so a run without noise
+passes the same checker as the plan.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lmas_kg import __version__
+from lmas_kg.holons.sparql import render, value
+from lmas_kg.planning.schedule import (
+    PlannedMove,
+    PlannedOperation,
+    PlannedStation,
+    PlannedTransport,
+    Schedule,
+)
+from lmas_kg.simulation.engine import Execution
+from lmas_kg.simulation.physics import cell_of
+
+
+def _id(iri: str) -> str:
+    return iri.rsplit("/", 1)[-1]
+
+
+def _r(x: float | None) -> float | None:
+    return None if x is None else round(x, 6)
+
+
+@dataclass
+class ExecutionRecord:
+    case: str
+    planned_completion_s: float
+    executed_completion_s: float | None
+    drift_s: float | None
+    drift_pct: float | None
+    transitions: int
+    wall_time_s: float
+    operations: list[dict[str, Any]]
+    schedule: Schedule
+    executed: Schedule
+    disruptions: list[dict[str, Any]] = field(default_factory=list)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "case": self.case,
+            "planned_completion_s": self.planned_completion_s,
+            "executed_completion_s": self.executed_completion_s,
+            "drift_s": self.drift_s,
+            "drift_pct": self.drift_pct,
+            "transitions": self.transitions,
+            "wall_time_s": self.wall_time_s,
+            "operations": self.operations,
+            "disruptions": self.disruptions,
+            "schedule": self.schedule.to_json(),
+            "executed": self.executed.to_json(),
+        } | self.extra
+
+    def write(self, path: Path) -> Path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_json(), indent=1) + "\n", encoding="utf-8")
+        return path
+
+
+def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
+    """What really happened so far, in the schedule JSON's shape (finished activities only)."""
+    local, world = ex.system.local, ex.world
+    ops = {op.id: op for op in plan.operations}
+    operations = []
+    for row in ex.store.select(render("executed_operations")):
+        start, end = row.get("start"), row.get("end")
+        if start is None or end is None:
+            continue
+        p = ops[value(row["id"])]
+        operations.append(
+            PlannedOperation(
+                p.id,
+                p.assembly,
+                p.order,
+                p.operation_type,
+                p.station,
+                float(start.value),
+                float(end.value),
+            )
+        )
+    stations = []
+    for s in plan.stations:
+        rec = world.stations.get(_station_iri(local, s.id))
+        if rec is None or rec.setup_start is None or rec.ready is None:
+            continue
+        members = [u for u in s.equipment if any(_id(m) == u for m in rec.members)]
+        dissolve = rec.dissolve if rec.dissolve is not None else ex.now
+        stations.append(
+            PlannedStation(
+                s.id, s.station_type, s.cell, members, rec.setup_start, rec.ready, dissolve, s.extra
+            )
+        )
+    moves = []
+    for iri, (start, end) in sorted(world.moves.items(), key=lambda kv: (kv[1][0], kv[0])):
+        m = local.moves[iri]
+        if end is not None:
+            moves.append(
+                PlannedMove(
+                    _id(m.unit),
+                    local.stations[m.station].id,
+                    cell_of(m.from_cell),
+                    cell_of(m.to_cell),
+                    start,
+                    end,
+                )
+            )
+    transports = []
+    for iri, (start, end) in sorted(world.transports.items(), key=lambda kv: (kv[1][0], kv[0])):
+        t = local.transports[iri]
+        if end is not None:
+            transports.append(
+                PlannedTransport(
+                    _id(t.assembly),
+                    _id(t.unit),
+                    cell_of(t.from_cell),
+                    cell_of(t.to_cell),
+                    start,
+                    end,
+                )
+            )
+    completion = max((o.end_s for o in operations), default=None)
+    return Schedule(
+        case=plan.case,
+        status="executed" if ex.finished else "executing",
+        makespan_s=completion,
+        lower_bound_s=plan.lower_bound_s,
+        gap=None,
+        solve_time_s=0.0,
+        solver={"name": "lmas-kg simulation", "version": __version__},
+        objective=plan.objective,
+        stations=stations,
+        operations=operations,
+        transports=transports,
+        equipment_moves=moves,
+    )
+
+
+def _station_iri(local, station_id: str) -> str:
+    for iri, st in local.stations.items():
+        if st.id == station_id:
+            return iri
+    return ""
+
+
+def build_record(
+    ex: Execution, plan: Schedule, *, extra: dict[str, Any] | None = None
+) -> ExecutionRecord:
+    executed = executed_schedule(ex, plan)
+    planned = plan.makespan_s
+    if planned is None:
+        planned = max((o.end_s for o in plan.operations), default=0.0)
+    done = {o.id: o for o in executed.operations}
+    operations = [
+        {
+            "id": o.id,
+            "station": o.station,
+            "planned_start_s": o.start_s,
+            "planned_end_s": o.end_s,
+            "start_s": done[o.id].start_s if o.id in done else None,
+            "end_s": done[o.id].end_s if o.id in done else None,
+        }
+        for o in sorted(plan.operations, key=lambda o: (o.start_s, o.id))
+    ]
+    completion = executed.makespan_s if ex.finished else None
+    drift = None if completion is None else _r(completion - planned)
+    pct = None if drift is None or not planned else _r(100.0 * drift / planned)
+    sim_per_wall = ex.now / ex.wall_time_s if ex.wall_time_s > 0 else None
+    info = {
+        "simulated_s": _r(ex.now),
+        "simulated_s_per_wall_s": None if sim_per_wall is None else round(sim_per_wall, 1),
+        "sparql_queries": ex.system.queries,
+        "store_quads": len(ex.store),
+        "noise": None if ex.noise is None else ex.noise.spec,
+        "seed": None if ex.noise is None else ex.noise.seed,
+    } | (extra or {})
+    return ExecutionRecord(
+        case=plan.case,
+        planned_completion_s=planned,
+        executed_completion_s=completion,
+        drift_s=drift,
+        drift_pct=pct,
+        transitions=ex.transitions,
+        wall_time_s=round(ex.wall_time_s, 4),
+        operations=operations,
+        schedule=plan,
+        executed=executed,
+        extra=info,
+    )

@@ -1,0 +1,188 @@
+"""The scheduler holon's search side: CP-SAT plans that pass every validity rule.
+
+Small hand-made cases (a pump P with a diamond-shaped precedence DAG) and one generated
+benchmark case; every schedule goes through `check_schedule`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from lmas_kg.knowledge.case import Case
+from lmas_kg.planning.checker import check_schedule
+from lmas_kg.planning.problem import PlanningProblem, PlanningState
+from lmas_kg.planning.progress import Progress
+from lmas_kg.planning.scheduler import plan
+
+
+def _files(n_asm: int = 2, earliest: float = 0.0, slow_setup: float = 40.0) -> dict:
+    return {
+        "shop_floor.json": {
+            "id": "SF", "rows": 6, "cols": 6, "cell_size_m": 5.0, "resource_area": [0, 0],
+        },
+        "part_type.json": [],
+        "assembly_type.json": [
+            {
+                "id": "P",
+                "operations": [
+                    {"operation_type": "O1", "base_time_s": 100.0},
+                    {"operation_type": "O2", "base_time_s": 200.0},
+                    {"operation_type": "O3", "base_time_s": 150.0},
+                    {"operation_type": "O4", "base_time_s": 0.0},
+                ],
+                "precedence": [["O1", "O2"], ["O1", "O3"], ["O2", "O4"], ["O3", "O4"]],
+            }
+        ],
+        "assembly_equipment_type.json": [
+            {"id": "rt1", "kind": "fixture", "speed_m_s": 0.5},
+            {"id": "rt2", "kind": "robot", "speed_m_s": 1.0},
+            {"id": "rt2_SPARE", "kind": "robot", "speed_m_s": 1.0, "spare_for": "rt2"},
+            {"id": "TR", "kind": "transporter", "speed_m_s": 1.0},
+        ],
+        "station_type.json": [
+            {
+                "id": "ST1", "setup_time_s": 30.0,
+                "equipment": [
+                    {"equipment_type": "rt1", "count": 1}, {"equipment_type": "rt2", "count": 1},
+                ],
+                "capabilities": [
+                    {"operation_type": "O1", "processing_time_s": 100.0},
+                    {"operation_type": "O3", "processing_time_s": 150.25},
+                    {"operation_type": "O4", "processing_time_s": 0.0},
+                ],
+            },
+            {
+                "id": "ST2", "setup_time_s": slow_setup,
+                "equipment": [{"equipment_type": "rt1", "count": 1}],
+                "capabilities": [
+                    {"operation_type": "O2", "processing_time_s": 190.5},
+                    {"operation_type": "O3", "processing_time_s": 160.0},
+                ],
+            },
+        ],
+        "assembly_equipment.json": [
+            {"id": "rt1_1", "equipment_type": "rt1", "location": [0, 0]},
+            {"id": "rt1_2", "equipment_type": "rt1", "location": [0, 0]},
+            {"id": "rt2_1", "equipment_type": "rt2", "location": [0, 0]},
+            {"id": "rt2_2", "equipment_type": "rt2", "location": [0, 0]},
+            {"id": "rt2_S1", "equipment_type": "rt2_SPARE", "location": [0, 0]},
+            {"id": "T_1", "equipment_type": "TR", "location": [0, 0]},
+        ],
+        "customer_order.json": {
+            "orders": [
+                {
+                    "id": "ORD",
+                    "items": [{"assembly_type": "P", "quantity": n_asm}],
+                    "earliest_start_s": earliest,
+                }
+            ]
+        },
+    }  # fmt: skip
+
+
+def _case(**kw) -> Case:
+    return Case.from_json_files(_files(**kw), name="small")
+
+
+def _valid(case: Case, schedule, **kw) -> None:
+    violations = check_schedule(case, schedule, **kw)
+    assert not violations, "\n".join(map(str, violations))
+
+
+def test_a_small_case_gets_a_valid_schedule_above_its_lower_bound() -> None:
+    case = _case()
+    seen: list[Progress] = []
+    s = plan(case, time_limit_s=4, progress=seen.append)
+    assert s.status in ("optimal", "feasible")
+    _valid(case, s)
+    assert s.makespan_s >= s.lower_bound_s - 1e-6
+    assert s.gap == pytest.approx((s.makespan_s - s.lower_bound_s) / s.makespan_s, abs=1e-5)
+    assert s.solver["name"] == "ortools-cpsat" and s.solver["version"]
+    assert seen and seen[-1].incumbent_s == pytest.approx(s.makespan_s, abs=1.0)
+    assert len(s.operations) == 8
+    # spares never build stations
+    assert all("rt2_S1" not in st.equipment for st in s.stations)
+
+
+def test_the_precedence_dag_allows_another_order_than_the_files() -> None:
+    # ST2 (the only station for O2) takes long to set up: O3 should go first, on ST1
+    case = _case(n_asm=1, slow_setup=600.0)
+    s = plan(case, time_limit_s=4)
+    _valid(case, s)
+    start = {o.operation_type: o.start_s for o in s.operations}
+    assert start["O1"] < start["O3"] < start["O2"] < start["O4"] + 1e-9
+
+
+def test_order_release_is_respected() -> None:
+    case = _case(earliest=500.0)
+    s = plan(case, time_limit_s=3)
+    _valid(case, s)
+    assert min(o.start_s for o in s.operations) >= 500.0
+
+
+def test_an_impossible_case_is_reported_with_a_reason() -> None:
+    files = _files()
+    files["station_type.json"][1]["equipment"] = [{"equipment_type": "rt1", "count": 3}]
+    case = Case.from_json_files(files, name="bad")
+    s = plan(case, time_limit_s=2)
+    assert s.status == "infeasible"
+    reasons = " ".join(s.extra["reasons"])
+    assert "O2" in reasons and "rt1" in reasons
+
+
+def test_planning_from_a_state_keeps_frozen_operations_and_drops_failed_units() -> None:
+    case = _case(n_asm=2)
+    first = plan(case, time_limit_s=3)
+    _valid(case, first)
+    now = sorted(o.end_s for o in first.operations)[2]
+    running = {o.id for o in first.operations if o.start_s < now}
+    # a unit of a station that is standing at `now` fails
+    standing = [st for st in first.stations if st.setup_start_s < now < st.dissolve_s]
+    failed = standing[0].equipment[0] if standing else first.stations[0].equipment[0]
+    state = PlanningState.from_schedule(case, first, now, failed_units=[failed])
+    assert running <= set(state.operations)
+    second = plan(case, time_limit_s=3, state=state)
+    assert second.status in ("optimal", "feasible")
+    _valid(case, second, allow_spares=True)
+    before = {o.id: o for o in first.operations}
+    for o in second.operations:
+        if o.id in state.operations:
+            assert (o.station, o.start_s, o.end_s) == (
+                before[o.id].station, before[o.id].start_s, before[o.id].end_s,
+            )  # fmt: skip
+        else:
+            assert o.start_s >= now - 1e-9
+    for st in second.stations:
+        if st.id not in state.stations:
+            assert failed not in st.equipment
+            assert st.setup_start_s >= now - 1e-9
+    problem = PlanningProblem.from_case(case, state)
+    assert failed not in {u.id for u in problem.units}
+
+
+def test_the_empty_state_is_planning_from_scratch() -> None:
+    case = _case()
+    a = PlanningProblem.from_case(case)
+    b = PlanningProblem.from_case(case, PlanningState())
+    assert a.operations == b.operations and a.units == b.units
+    assert PlanningState().is_empty
+
+
+def test_a_generated_benchmark_case_is_planned_validly() -> None:
+    generate = pytest.importorskip("lmas_kg.generator.generate")
+    cases = pytest.importorskip("lmas_kg.generator.cases")
+    case = generate.generate(cases.benchmark_case("l4").params(), 0, name="l4")
+    s = plan(case, time_limit_s=12)
+    _valid(case, s)
+    assert s.status in ("optimal", "feasible")
+    assert s.extra["search"]["first_solution_s"] < 5.0
+    assert s.makespan_s >= s.lower_bound_s
+
+
+def test_the_search_does_not_mutate_its_case() -> None:
+    case = _case()
+    before = copy.deepcopy(case.to_json_files())
+    plan(case, time_limit_s=1)
+    assert case.to_json_files() == before

@@ -50,13 +50,9 @@ def _int(value: int) -> ox.Literal:
     return ox.Literal(str(int(value)), datatype=_XSD_INTEGER)
 
 
-def _cell(cell: Cell) -> tuple[ox.NamedNode, list[ox.Triple]]:
-    node = ox.NamedNode(ns.cell_iri(*cell))
-    return node, [
-        ox.Triple(node, _RDF_TYPE, _f("Cell")),
-        ox.Triple(node, _f("row"), _int(cell[0])),
-        ox.Triple(node, _f("col"), _int(cell[1])),
-    ]
+def _cell(cell: Cell) -> ox.NamedNode:
+    """A grid cell: the knowledge graph holds every cell of the shop floor with its row and col."""
+    return ox.NamedNode(ns.cell_iri(*cell))
 
 
 def schedule_to_triples(schedule: Schedule) -> list[ox.Triple]:
@@ -71,8 +67,9 @@ def _schedule_triples(schedule: Schedule) -> Iterator[ox.Triple]:
     yield ox.Triple(sched, _h("status"), ox.Literal(schedule.status))
     yield ox.Triple(sched, _h("objective"), ox.Literal(schedule.objective))
     yield ox.Triple(sched, _h("solveTimeS"), _double(schedule.solve_time_s))
-    yield ox.Triple(sched, _h("solverName"), ox.Literal(schedule.solver.get("name", "")))
-    yield ox.Triple(sched, _h("solverVersion"), ox.Literal(schedule.solver.get("version", "")))
+    for key, prop in (("name", "solverName"), ("version", "solverVersion")):
+        if key in schedule.solver:
+            yield ox.Triple(sched, _h(prop), ox.Literal(schedule.solver[key]))
     for prop, value in (
         ("makespanS", schedule.makespan_s),
         ("lowerBoundS", schedule.lower_bound_s),
@@ -99,8 +96,7 @@ def _timeline_entry(sched: ox.NamedNode, resource: ox.NamedNode, activity: ox.Na
 def _station_triples(sched: ox.NamedNode, stations: list[PlannedStation]) -> Iterator[ox.Triple]:
     for i, s in enumerate(stations):
         node = _node("station", s.id)
-        cell, cell_triples = _cell(s.cell)
-        yield from cell_triples
+        cell = _cell(s.cell)
         yield ox.Triple(sched, _h("includes"), node)
         yield ox.Triple(node, _RDF_TYPE, _f("Station"))
         yield ox.Triple(node, _IDENTIFIER, ox.Literal(s.id))
@@ -136,10 +132,7 @@ def _transport_triples(
     for i, t in enumerate(transports):
         node = _node("transport", str(i))
         unit = _node("equipment", t.transporter)
-        src, src_triples = _cell(t.from_cell)
-        dst, dst_triples = _cell(t.to_cell)
-        yield from src_triples
-        yield from dst_triples
+        src, dst = _cell(t.from_cell), _cell(t.to_cell)
         yield ox.Triple(sched, _h("includes"), node)
         yield ox.Triple(node, _RDF_TYPE, _f("Transport"))
         yield ox.Triple(node, _f("carries"), _node("sub-assembly", t.assembly))
@@ -156,10 +149,7 @@ def _move_triples(sched: ox.NamedNode, moves: list[PlannedMove]) -> Iterator[ox.
     for i, m in enumerate(moves):
         node = _node("equipment-move", str(i))
         unit = _node("equipment", m.equipment)
-        src, src_triples = _cell(m.from_cell)
-        dst, dst_triples = _cell(m.to_cell)
-        yield from src_triples
-        yield from dst_triples
+        src, dst = _cell(m.from_cell), _cell(m.to_cell)
         yield ox.Triple(sched, _h("includes"), node)
         yield ox.Triple(node, _RDF_TYPE, _f("EquipmentMove"))
         yield ox.Triple(node, _f("movedEquipment"), unit)
@@ -207,7 +197,11 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
         lower_bound_s=_num(h, "bound"),
         gap=_num(h, "gap"),
         solve_time_s=_num(h, "solveTime"),
-        solver={"name": _value(h, "solverName"), "version": _value(h, "solverVersion")},
+        solver={
+            key: _value(h, var)
+            for key, var in (("name", "solverName"), ("version", "solverVersion"))
+            if _value(h, var) is not None
+        },
         stations=[_station(r) for r in store.select(query("planning/planned_stations.rq"))],
         operations=[
             PlannedOperation(
@@ -254,7 +248,7 @@ def _station(row: Row) -> PlannedStation:
         id=_value(row, "id"),
         station_type=_value(row, "type"),
         cell=_cell_of(row),
-        equipment=units.split(),
+        equipment=sorted(units.split()),
         setup_start_s=_num(row, "setupStart"),
         ready_s=_num(row, "ready"),
         dissolve_s=_num(row, "dissolve"),

@@ -143,9 +143,14 @@ def table(rows: list[dict], noise: str, time_limit: float) -> str:
             f"Average drift: low {statistics.mean(low):.1f} s (thesis 62.0 s), "
             f"high h1-h7 {statistics.mean(high):.1f} s (thesis 108.1 s).",
             "",
-            "With noise only the durations differ from nominal (checker rule `duration`); the "
+            "With noise only durations differ from nominal: checker rule `duration`, and "
+            "`unit-travel` where a unit reached a cell still held by a late station and waited "
+            "at it (its move lasted longer than the trip); the "
             "structural rules (assembly and station overlaps, precedence, cells, units, "
-            "transports) hold because every start waits for its conditions.",
+            "transports) hold because every start waits for its conditions. A drift of 0 "
+            "with noise means the noise was absorbed: e.g. the A_3 pumps end with a "
+            "zero-duration operation planned at the makespan, which never starts before "
+            "its planned start.",
         ]
     return "\n".join(lines) + "\n"
 

@@ -70,12 +70,17 @@ def build_parser() -> argparse.ArgumentParser:
     from lmas_kg import __version__
     from lmas_kg.competency import add_competency_parser
     from lmas_kg.generator.cli import add_generate_parser
+    from lmas_kg.simulation.cli import add_run_parser
 
-    parser = argparse.ArgumentParser(prog="lmas", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="lmas",
+        description="lmas-kg: knowledge-graph control of Line-Less Mobile Assembly Systems",
+    )
     parser.add_argument("--version", action="version", version=f"lmas-kg {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_generate_parser(sub)
     _add_simple_commands(sub)
+    add_run_parser(sub)
     add_competency_parser(sub)
     return parser
 

@@ -74,6 +74,13 @@ class KnowledgeStore:
         g = None if graph is None else ox.NamedNode(graph)
         return self._store.quads_for_pattern(None, None, None, g)
 
+    def objects(self, subject: str, predicate: str, graph: str) -> list[ox.Term]:
+        """The objects of `subject predicate ?o` in one graph: a pattern lookup, no query parse."""
+        quads = self._store.quads_for_pattern(
+            ox.NamedNode(subject), ox.NamedNode(predicate), None, ox.NamedNode(graph)
+        )
+        return [q.object for q in quads]
+
     def graph_size(self, graph: str) -> int:
         return sum(1 for _ in self.quads(graph))
 

@@ -23,6 +23,8 @@ from lmas_kg.store import KnowledgeStore
 FIXTURES = Path(__file__).parent / "fixtures"
 CASE = FIXTURES / "execution_tiny"
 SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
+# the rules about durations; with noise only durations differ (a unit that waits at a cell
+# still held by a late station makes its move longer than the trip: unit-travel)
 NOISE_ONLY = {"duration", "station-ready", "unit-travel", "transport-duration", "makespan"}
 
 

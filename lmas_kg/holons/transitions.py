@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-import pyoxigraph as ox
-
 from lmas_kg import namespaces as ns
 from lmas_kg.holons.bus import MessageBus, StateChanged
 from lmas_kg.holons.sparql import dbl, integer, iri, render, text
@@ -29,8 +27,7 @@ STATE_PREFIX = {
 }
 
 Effect = tuple[str, dict[str, str]]
-_FROM_STATE = ox.NamedNode(ns.HOL + "fromState")
-_EXEC_GRAPH = ox.NamedNode(ns.EXECUTION_GRAPH)
+_FROM_STATE = ns.HOL + "fromState"
 
 
 def state_iri(kind: str, name: str) -> str:
@@ -58,10 +55,7 @@ class TransitionWriter:
     def _applied_from(self, event: str) -> list[str]:
         """The from-state of `event` if it was written: one triple-pattern lookup (the same
         question as `transition_applied_from.rq`, without parsing a query per transition)."""
-        quads = self.store._store.quads_for_pattern(
-            ox.NamedNode(event), _FROM_STATE, None, _EXEC_GRAPH
-        )
-        return [q.object.value for q in quads]
+        return [o.value for o in self.store.objects(event, _FROM_STATE, ns.EXECUTION_GRAPH)]
 
     def reset(self) -> None:
         self.count = 0

@@ -1,0 +1,69 @@
+"""`lmas serve [--store DIR] [--host H] [--port P]`: run the service with uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+
+def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("serve", help="run the REST API, SPARQL endpoint and operator page")
+    p.add_argument("--store", default=None,
+                   help="store folder (default ./lmas-store; ':memory:' for none)")  # fmt: skip
+    p.add_argument("--host", default=None, help="default 127.0.0.1 (loopback only)")
+    p.add_argument("--port", type=int, default=None, help="default 8000")
+    p.add_argument("--token", default=None,
+                   help="bearer token required for mutating calls (or LMAS_TOKEN)")  # fmt: skip
+    p.add_argument("--cors-origin", action="append", dest="cors_origins", default=None,
+                   help="allow this browser origin (repeatable); CORS is off by default")  # fmt: skip
+    p.add_argument("--sparql-update", action="store_true", default=None,
+                   help="allow SPARQL UPDATE with the bearer token")  # fmt: skip
+    p.add_argument("--sparql-timeout", type=float, default=None, dest="sparql_timeout_s",
+                   help="seconds a SPARQL query may run (default 10)")  # fmt: skip
+    p.add_argument("--plan-time-limit", type=float, default=None, dest="plan_time_limit_s",
+                   help="the most seconds a planning job may take (default 30)")  # fmt: skip
+    p.add_argument("--log-level", default="info")
+    p.set_defaults(handler=run_serve)
+    return p
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from api.main import create_app
+    from api.settings import Settings
+
+    try:
+        settings = Settings.from_env(
+            store=args.store,
+            host=args.host,
+            port=args.port,
+            token=args.token,
+            cors_origins=args.cors_origins,
+            sparql_update=args.sparql_update,
+            sparql_timeout_s=args.sparql_timeout_s,
+            plan_time_limit_s=args.plan_time_limit_s,
+        )
+    except ValueError as exc:
+        print(f"lmas serve: {exc}", file=sys.stderr)
+        return 2
+    if settings.sparql_update and settings.token is None:
+        print("lmas serve: --sparql-update needs a token (--token or LMAS_TOKEN)", file=sys.stderr)
+        return 2
+    uvicorn.run(
+        create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (`python -m api.cli serve ...`)."""
+    parser = argparse.ArgumentParser(prog="lmas")
+    add_serve_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

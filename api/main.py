@@ -1,0 +1,90 @@
+"""The FastAPI application: a thin layer over `lmas_kg.service.Service`."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
+
+from api import errors
+from api.routes import (
+    events,
+    holons,
+    jobs,
+    knowledge,
+    ontology,
+    orders,
+    schedule,
+    simulation,
+    snapshot,
+    sparql,
+    ui,
+)
+from api.settings import Settings
+from lmas_kg import __version__
+from lmas_kg.service import Service, ServiceConfig
+from lmas_kg.sparql_endpoint import EndpointConfig
+
+STATIC = Path(__file__).parent / "static"
+
+
+def service_config(settings: Settings) -> ServiceConfig:
+    return ServiceConfig(
+        plan_time_limit_s=settings.plan_time_limit_s,
+        plan_threads=settings.plan_threads,
+        default_speed=settings.simulation_speed,
+        sparql=EndpointConfig(
+            timeout_s=settings.sparql_timeout_s,
+            max_result_bytes=settings.sparql_max_result_bytes,
+            max_concurrent=settings.sparql_max_concurrent,
+            allow_update=settings.sparql_update,
+            allow_load=settings.sparql_load,
+            allow_service=settings.sparql_service,
+        ),
+    )
+
+
+def create_app(settings: Settings | None = None, service: Service | None = None) -> FastAPI:
+    """The app for `settings` (default: from the environment). The service (and its store)
+    is opened at startup and closed at shutdown, unless one is given."""
+    settings = settings or Settings.from_env()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        own = service is None
+        svc = service or Service.open(settings.store_path, service_config(settings))
+        app.state.service = svc
+        svc.start()
+        try:
+            yield
+        finally:
+            if own:
+                svc.close()
+
+    app = FastAPI(
+        title="lmas-kg",
+        version=__version__,
+        summary="Knowledge-graph control service for Line-Less Mobile Assembly Systems",
+        description="The broker holon's services over REST, a SPARQL 1.1 endpoint at "
+        "/sparql, the ontology at /ontology and the operator page at /.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    errors.install(app)
+    for module in (knowledge, orders, jobs, schedule, snapshot, holons, simulation, events,
+                   sparql, ontology, ui):  # fmt: skip
+        app.include_router(module.router)
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "POST", "PUT"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "Accept"],
+        )
+    app.add_middleware(errors.BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app

@@ -1,0 +1,47 @@
+"""Customer orders: validated, stored, planned as a background job (R27-R29)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Response
+
+from api.deps import AuthDep, ServiceDep
+from api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderOut
+
+router = APIRouter(prefix="/orders", tags=["orders"], responses=PROBLEMS)
+
+
+@router.post("", status_code=202, response_model=OrderAccepted)
+def submit_orders(
+    body: CustomerOrders,
+    service: ServiceDep,
+    response: Response,
+    _auth: AuthDep,
+    idempotency_key: Annotated[str | None, Header(max_length=200)] = None,
+) -> dict[str, Any]:
+    """Accept orders (a customer_order.json content) and plan them in the background."""
+    job, replayed = service.submit_orders(
+        body.model_dump(exclude_unset=True), idempotency_key=idempotency_key
+    )
+    response.headers["Location"] = f"/jobs/{job.id}"
+    if replayed:
+        response.headers["Idempotent-Replayed"] = "true"
+    return {
+        "job": job.to_json(),
+        "orders": job.orders,
+        "assemblies": job.assemblies,
+        "replayed": replayed,
+    }
+
+
+@router.get("", response_model=list[OrderOut])
+def list_orders(service: ServiceDep) -> list[dict[str, Any]]:
+    """Every order the knowledge graph holds, with its status."""
+    return service.orders()
+
+
+@router.get("/{order_id}", response_model=OrderOut)
+def get_order(order_id: str, service: ServiceDep) -> dict[str, Any]:
+    """One order: its content, assemblies, planning job and status."""
+    return service.order(order_id)

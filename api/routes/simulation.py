@@ -1,0 +1,50 @@
+"""Simulation control: start, pause, reset, set the time (R41); paced or as fast as possible."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Body
+
+from api.deps import AuthDep, ServiceDep
+from api.schemas import PROBLEMS, SimulationStart, SimulationStatus, SimulationTime
+
+router = APIRouter(prefix="/simulation", tags=["simulation"], responses=PROBLEMS)
+
+
+@router.get("", response_model=SimulationStatus)
+def status(service: ServiceDep) -> dict[str, Any]:
+    """The simulation's state and simulated time."""
+    return service.simulation_status()
+
+
+@router.get("/record")
+def record(service: ServiceDep) -> dict[str, Any]:
+    """The run record so far (execution.md): planned vs executed, drift."""
+    return service.execution_record()
+
+
+@router.post("/start", response_model=SimulationStatus)
+def start(
+    service: ServiceDep, _auth: AuthDep, body: SimulationStart = Body(default_factory=SimulationStart)
+) -> dict[str, Any]:
+    """Start or resume executing the plan in force."""
+    return service.start_simulation(body.speed, paced=body.paced)
+
+
+@router.post("/pause", response_model=SimulationStatus)
+def pause(service: ServiceDep, _auth: AuthDep) -> dict[str, Any]:
+    """Pause the simulated clock."""
+    return service.pause_simulation()
+
+
+@router.post("/reset", response_model=SimulationStatus)
+def reset(service: ServiceDep, _auth: AuthDep) -> dict[str, Any]:
+    """Forget the execution: the execution graph is emptied (R47)."""
+    return service.reset_simulation()
+
+
+@router.put("/time", response_model=SimulationStatus)
+def set_time(body: SimulationTime, service: ServiceDep, _auth: AuthDep) -> dict[str, Any]:
+    """Jump to a simulated time (forward runs up to it; backward replays from the start)."""
+    return service.set_simulation_time(body.time_s)

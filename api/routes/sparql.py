@@ -1,0 +1,78 @@
+"""The SPARQL 1.1 Protocol endpoint (`lmas_kg.sparql_endpoint` does the work)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request, Response
+from starlette.concurrency import run_in_threadpool
+
+from api.deps import AuthorisedDep, ServiceDep
+from lmas_kg.sparql_endpoint import parse_request
+
+router = APIRouter(prefix="/sparql", tags=["sparql"])
+
+_BODY = {
+    "requestBody": {
+        "required": False,
+        "content": {
+            "application/sparql-query": {"schema": {"type": "string"}},
+            "application/sparql-update": {"schema": {"type": "string"}},
+            "application/x-www-form-urlencoded": {
+                "schema": {
+                    "type": "object",
+                    "properties": {"query": {"type": "string"}, "update": {"type": "string"}},
+                }
+            },
+        },
+    }
+}
+_RESULTS = {
+    200: {
+        "description": "Results (SELECT/ASK) or a graph (CONSTRUCT/DESCRIBE)",
+        "content": {
+            m: {}
+            for m in (
+                "application/sparql-results+json", "application/sparql-results+xml",
+                "text/csv", "text/tab-separated-values", "text/turtle",
+                "application/n-triples", "application/ld+json", "application/rdf+xml",
+            )  # fmt: skip
+        },
+    }
+}
+
+
+async def _answer(request: Request, service, authorised: bool) -> Response:
+    body = await request.body()
+    parsed = parse_request(
+        request.method,
+        request.query_params.multi_items(),
+        request.headers.get("content-type"),
+        body,
+        request.headers.get("accept"),
+    )
+    endpoint_url = str(request.url.replace(query=""))
+    answer = await run_in_threadpool(
+        service.sparql.handle, parsed, authorised=authorised, endpoint_url=endpoint_url
+    )
+    return Response(answer.body, status_code=answer.status, media_type=answer.media_type,
+                    headers={**answer.headers, "Vary": "Accept"})  # fmt: skip
+
+
+@router.get("", responses=_RESULTS)
+async def sparql_get(
+    request: Request,
+    service: ServiceDep,
+    authorised: AuthorisedDep,
+    query: Annotated[str | None, Query(description="a SPARQL query")] = None,
+    default_graph_uri: Annotated[list[str] | None, Query(alias="default-graph-uri")] = None,
+    named_graph_uri: Annotated[list[str] | None, Query(alias="named-graph-uri")] = None,
+) -> Response:
+    """Query by GET; without a query, the service description (Turtle)."""
+    return await _answer(request, service, authorised)
+
+
+@router.post("", responses=_RESULTS, openapi_extra=_BODY)
+async def sparql_post(request: Request, service: ServiceDep, authorised: AuthorisedDep) -> Response:
+    """Query or update by POST (direct or form); updates are refused unless enabled."""
+    return await _answer(request, service, authorised)

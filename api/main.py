@@ -44,6 +44,7 @@ def service_config(settings: Settings) -> ServiceConfig:
             allow_update=settings.sparql_update,
             allow_load=settings.sparql_load,
             allow_service=settings.sparql_service,
+            isolation=settings.sparql_isolation,
         ),
     )
 

@@ -30,6 +30,7 @@ class Settings:
     sparql_timeout_s: float = 10.0
     sparql_max_result_bytes: int = 64 * 1024 * 1024
     sparql_max_concurrent: int = 4
+    sparql_isolation: str = "fork"  # fork: a killable process per query; thread: no hard timeout
     max_body_bytes: int = 8 * 1024 * 1024
     plan_time_limit_s: float = 30.0
     plan_threads: int = 2

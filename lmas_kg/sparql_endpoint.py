@@ -31,6 +31,7 @@ import contextlib
 import io
 import json
 import os
+import queue
 import re
 import select
 import signal
@@ -553,6 +554,7 @@ def _collect(fd: int, pid: int, deadline: float, probe_timeout_s: float) -> byte
     deadline passed (the child is killed in both cases)."""
     chunks: list[bytes] = []
     ready = False
+    finished = False
     probe_deadline = min(deadline, time.monotonic() + probe_timeout_s)
     try:
         while True:
@@ -565,26 +567,50 @@ def _collect(fd: int, pid: int, deadline: float, probe_timeout_s: float) -> byte
                 continue
             chunk = os.read(fd, 1 << 16)
             if not chunk:
+                finished = True
                 break
             if not ready:
                 ready, chunk = True, chunk[1:]
             chunks.append(chunk)
     finally:
-        _reap(pid)
+        _reap(pid, kill=not finished)
     if not ready:
         return "no-probe"
     return b"".join(chunks)
 
 
-def _reap(pid: int) -> None:
-    """Kill the child if it still runs, and collect its exit status (no zombie is left)."""
+def _reap(pid: int, *, kill: bool) -> None:
+    """Kill the child if asked, and collect its exit status without waiting for it: a
+    finished child still unmapping its copy of the heap is left to the reaper thread."""
     try:
-        done, _ = os.waitpid(pid, os.WNOHANG)
-        if done == 0:
+        if kill:
             os.kill(pid, signal.SIGKILL)
+        done, _ = os.waitpid(pid, os.WNOHANG)
+    except (ChildProcessError, ProcessLookupError):
+        return
+    if done == 0:
+        _reaper().put(pid)
+
+
+_REAPER: queue.Queue[int] | None = None
+_REAPER_LOCK = threading.Lock()
+
+
+def _reaper() -> queue.Queue[int]:
+    global _REAPER
+    with _REAPER_LOCK:
+        if _REAPER is None:
+            _REAPER = queue.Queue()
+            threading.Thread(target=_reap_forever, args=(_REAPER,), daemon=True,
+                             name="sparql-reaper").start()  # fmt: skip
+        return _REAPER
+
+
+def _reap_forever(pids: queue.Queue[int]) -> None:
+    while True:
+        pid = pids.get()
+        with contextlib.suppress(ChildProcessError):
             os.waitpid(pid, 0)
-    except ChildProcessError:
-        pass
 
 
 # -- the service description ---------------------------------------------------------------

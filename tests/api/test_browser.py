@@ -1,0 +1,125 @@
+"""The operator page in headless Chromium (Debian's chromium, driven by Playwright): load a
+case, submit an order, see the planner finish and the Gantt chart render, start the
+simulation and see a holon change state, pause an order; screenshots to docs/screenshots/."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, Server, start_server
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
+)
+SHOTS = ROOT / "docs" / "screenshots"
+
+
+@pytest.fixture(scope="module")
+def ui_server(tmp_path_factory: pytest.TempPathFactory):
+    srv = start_server(tmp_path_factory.mktemp("ui"), plan_time_limit_s=4)
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+@pytest.fixture(scope="module")
+def page(ui_server: Server):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                  "--disable-background-networking", "--no-first-run"],  # fmt: skip
+        )
+        context = browser.new_context(viewport={"width": 1400, "height": 1000})
+        page = context.new_page()
+        page.set_default_timeout(60_000)
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(ui_server.url + "/")
+        yield page
+        assert errors == [], errors
+        browser.close()
+
+
+def shot(page, name: str) -> Path:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    path = SHOTS / name
+    page.screenshot(path=str(path), full_page=True)
+    return path
+
+
+def test_operator_page_case_order_gantt_and_holons(page):
+    # 1. load a shipped example by name
+    page.select_option("#example", "pump-c1")
+    page.click("#example-form button")
+    page.wait_for_function(
+        "document.querySelector('#case-summary').textContent.includes('PUMP_TYPE_C_1')"
+    )
+    assert page.input_value("#order-id") == "ORDER_2"  # ORDER_1 comes with the example
+
+    # 2. submit an order and watch the planner's progress until the job is done
+    page.fill("#time-limit", "3")
+    page.click("#order-form button")
+    page.wait_for_selector("#job[data-status='running'], #job[data-status='done']")
+    page.wait_for_selector("#job[data-status='done']")
+    assert "makespan" in page.text_content("#job")
+
+    # 3. the Gantt chart of the plan renders
+    page.wait_for_selector("#gantt-svg rect.plan")
+    assert page.locator("#gantt-svg rect.plan").count() >= 30  # 2 pumps x 15 operations
+    shot(page, "operator-planned.png")
+
+    # 4. start the paced simulation: holons appear and change state, executed bars grow
+    page.fill("#speed", "3000")
+    page.click("#sim-start")
+    row = page.locator("tr[data-holon='OH-ORDER_1'] td.state")
+    row.wait_for()
+    first = row.text_content()
+    page.wait_for_function(
+        "(s) => { const c = document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\");"
+        " return c && c.textContent !== s; }",
+        arg=first,
+    )
+    page.wait_for_selector("#gantt-svg rect.exec")
+    page.wait_for_selector("#gantt-now")
+    shot(page, "operator-executing.png")
+
+    # 5. pause an order holon from its row, then the whole simulation
+    page.wait_for_function(
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
+        " === 'IN_PROCESS'"
+    )
+    page.click("tr[data-holon='OH-ORDER_1'] button.holon-pause")
+    page.wait_for_function(
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
+        " === 'PAUSED'"
+    )
+    page.click("tr[data-holon='OH-ORDER_1'] button.holon-unpause")
+    page.click("#sim-pause")
+    page.wait_for_function("document.body.dataset.simulation === 'paused'")
+    shot(page, "operator-paused.png")
+
+    # 6. failure injection: offered once the disruption service exists
+    disabled = page.locator("#disruption-form fieldset").get_attribute("disabled")
+    if disabled is not None:
+        assert "not available" in page.text_content("#disruption-status")
+    else:  # pragma: no cover - the disruption issue comes later
+        page.fill("#fail-unit", "rt1_1")
+        page.select_option("#fail-strategy", "LOCAL_FIX")
+        page.click("#disruption-form button")
+        page.wait_for_function(
+            "document.querySelector('#disruption-status').textContent.includes('injected')"
+        )
+
+
+def test_violations_are_shown_to_the_operator(page):
+    page.fill("#order-id", "ORDER_1")  # already stored
+    page.click("#order-form button")
+    page.wait_for_selector("#job.error")
+    assert "order-id-new" in page.text_content("#job")

@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN = $(VENV)/bin
 CASE ?= examples/pump-c1
 
-.PHONY: setup demo test lint format clean
+.PHONY: setup system-deps demo test lint format clean
 
 setup: $(VENV)/.installed
 
@@ -15,11 +15,13 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $@
 
+OUT ?= out/demo
+
 demo: setup
 	$(BIN)/lmas validate $(CASE)
 	$(BIN)/lmas competency
-	$(BIN)/lmas plan $(CASE) --time-limit 20 -o /tmp/lmas-demo-schedule.json
-	$(BIN)/lmas check-schedule $(CASE) /tmp/lmas-demo-schedule.json
+	$(BIN)/lmas run $(CASE) --time-limit 20 -o $(OUT)
+	$(BIN)/lmas check-schedule $(CASE) $(OUT)/schedule.json
 
 lint: setup
 	$(BIN)/ruff check .
@@ -29,7 +31,17 @@ format: setup
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
-test: lint
+# Java 17 (HermiT, OWL API) and Debian's Chromium (the operator page's browser test), installed
+# with apt-get when missing and we may (root, as on CI); otherwise those tests say what is missing.
+system-deps:
+	@command -v java >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  apt-get update -qq && apt-get install -y -qq openjdk-17-jre-headless >/dev/null; } || \
+	  echo "note: no Java 17: the reasoner and OWL API tests will fail"
+	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	  apt-get update -qq && apt-get install -y -qq chromium >/dev/null; } || \
+	  echo "note: no chromium: the browser test will be skipped"
+
+test: lint system-deps
 	$(BIN)/pytest
 
 clean:

@@ -15,8 +15,13 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=None, help="default 8000")
     p.add_argument("--token", default=None,
                    help="bearer token required for mutating calls (or LMAS_TOKEN)")  # fmt: skip
-    p.add_argument("--cors-origin", action="append", dest="cors_origins", default=None,
-                   help="allow this browser origin (repeatable); CORS is off by default")  # fmt: skip
+    p.add_argument(
+        "--cors-origin",
+        action="append",
+        dest="cors_origins",
+        default=None,
+        help="allow this browser origin (repeatable); CORS is off by default",
+    )
     p.add_argument("--sparql-update", action="store_true", default=None,
                    help="allow SPARQL UPDATE with the bearer token")  # fmt: skip
     p.add_argument("--sparql-timeout", type=float, default=None, dest="sparql_timeout_s",

@@ -67,6 +67,7 @@ def _add_simple_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from api.cli import add_serve_parser
     from lmas_kg import __version__
     from lmas_kg.competency import add_competency_parser
     from lmas_kg.generator.cli import add_generate_parser
@@ -82,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simple_commands(sub)
     add_run_parser(sub)
     add_competency_parser(sub)
+    add_serve_parser(sub)
     return parser
 
 

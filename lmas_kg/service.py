@@ -419,7 +419,9 @@ class Service:
         try:
             case = generate(benchmark_case(case_id).params(), seed, name=case_id)
         except GeneratorError as exc:
-            raise InvalidInput([Violation("generator", "/case", "benchmark-case", str(exc))]) from None
+            raise InvalidInput(
+                [Violation("generator", "/case", "benchmark-case", str(exc))]
+            ) from None
         return self._replace_case(lambda: loading.load_case(self.store, case))
 
     def _replace_case(self, load: Callable[[], Case]) -> dict[str, Any]:
@@ -622,7 +624,9 @@ class Service:
 
         file = "schedule.json"
         if not isinstance(content, dict):
-            raise InvalidInput([Violation(file, "/", "schedule-object", "A schedule is an object.")])
+            raise InvalidInput(
+                [Violation(file, "/", "schedule-object", "A schedule is an object.")]
+            )
         try:
             schedule = Schedule.from_json(content)
         except (TypeError, KeyError, ValueError, AttributeError) as exc:

@@ -373,9 +373,7 @@ class SparqlEndpoint:
             options["named_graphs"] = [ox.NamedNode(g) for g in request.named_graphs]
         return options
 
-    def _run_forked(
-        self, request: SparqlRequest, options: dict[str, object]
-    ) -> tuple[dict, bytes]:
+    def _run_forked(self, request: SparqlRequest, options: dict[str, object]) -> tuple[dict, bytes]:
         deadline = time.monotonic() + self.config.timeout_s
         for _attempt in range(3):
             read_fd, write_fd = os.pipe()
@@ -455,9 +453,7 @@ class SparqlEndpoint:
         media = negotiate(accept, fmt, GRAPH_FORMATS, DEFAULT_GRAPH, _GRAPH_NAMES)
         if media is None:
             raise ProtocolError(406, "not-acceptable", "The description is RDF: ask for Turtle.")
-        body = service_description(
-            endpoint_url, self.config, self.store, GRAPH_FORMATS[media]
-        )
+        body = service_description(endpoint_url, self.config, self.store, GRAPH_FORMATS[media])
         return SparqlResponse(200, media, body)
 
 
@@ -637,11 +633,16 @@ def service_description(
         ox.Triple(sd, p("supportedLanguage"), p("SPARQL11Query")),
         ox.Triple(sd, p("feature"), p("BasicFederatedQuery"))
         if config.allow_service
-        else ox.Triple(sd, ox.NamedNode(ns.RDFS + "comment"), ox.Literal(
-            f"Read-only: updates {'enabled with a token' if config.allow_update else 'disabled'}"
-            f"; SERVICE disabled; LOAD {'enabled' if config.allow_load else 'disabled'}; "
-            f"query timeout {config.timeout_s:g} s; result cap {config.max_result_bytes} bytes."
-        )),  # fmt: skip
+        else ox.Triple(
+            sd,
+            ox.NamedNode(ns.RDFS + "comment"),
+            ox.Literal(
+                "Read-only: updates "
+                f"{'enabled with a token' if config.allow_update else 'disabled'}"
+                f"; SERVICE disabled; LOAD {'enabled' if config.allow_load else 'disabled'}; "
+                f"query timeout {config.timeout_s:g} s; result cap {config.max_result_bytes} bytes."
+            ),
+        ),
         ox.Triple(sd, p("defaultDataset"), dataset),
         ox.Triple(dataset, rdf_type, p("Dataset")),
         ox.Triple(dataset, p("defaultGraph"), default),

@@ -10,13 +10,16 @@ from __future__ import annotations
 import pytest
 from test_checker import small_case, small_case_files, valid_schedule
 
-from lmas_kg.knowledge.case import Case
+from pathlib import Path
+
+from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.bounds import lower_bound, max_coexisting_stations
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.milp import MilpTooLarge, solve_milp
 from lmas_kg.planning.problem import PlanningProblem
 from lmas_kg.planning.schedule import Schedule
 
+FIXTURES = Path(__file__).parent / "fixtures"
 SMALL_OPTIMUM = 405.0
 P_OPTIMUM = 355.0
 
@@ -125,12 +128,33 @@ def test_cpsat_reaches_the_milp_optimum_on_a_tiny_case(p_optimum: Schedule) -> N
     assert schedule.makespan_s == pytest.approx(p_optimum.makespan_s, abs=0.05)
 
 
-@pytest.mark.xfail(
-    reason="CP-SAT's restricted model (cell cluster, travel allowances) finds 425 s here, "
-    "the MILP proves 405 s; one intermediate search version found 405 s",
-    strict=False,
-)
 def test_cpsat_reaches_the_milp_optimum_on_the_small_case(small_optimum: Schedule) -> None:
     schedule = _plan(small_case(), 10)
     assert check_schedule(small_case(), schedule) == []
     assert schedule.makespan_s == pytest.approx(small_optimum.makespan_s, abs=0.05)
+    # the exact model proves it too: all durations are whole ticks
+    assert schedule.status == "optimal"
+
+
+# Two random tiny variants where the earlier restricted model missed the MILP optimum
+# (tests/fixtures/planning_case8, planning_case12). In case12 the optimum forms two
+# stations one after the other in cell [0, 3], next to where the units start.
+REPRODUCERS = {"planning_case8": 304.0, "planning_case12": 332.0}
+
+
+def _fixture_case(name: str) -> Case:
+    return Case.from_json_files(read_json_files(FIXTURES / name), name=name)
+
+
+@pytest.mark.parametrize("name", sorted(REPRODUCERS))
+def test_cpsat_reaches_the_milp_optimum_on_the_reproducers(name: str) -> None:
+    case = _fixture_case(name)
+    optimum = solve_milp(PlanningProblem.from_case(case), time_limit_s=60)
+    assert optimum.status == "optimal"
+    assert optimum.makespan_s == pytest.approx(REPRODUCERS[name])
+    schedule = _plan(case, 10)
+    assert check_schedule(case, schedule) == []
+    assert schedule.makespan_s == pytest.approx(optimum.makespan_s, abs=0.05)
+    report = lower_bound(PlanningProblem.from_case(case))
+    for part, value in report.parts.items():
+        assert value <= optimum.makespan_s + 1e-6, part

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
@@ -20,7 +20,7 @@ def get_schedule(service: ServiceDep) -> dict[str, Any]:
 
 @router.post("/load")
 def load_schedule(
-    service: ServiceDep, _auth: AuthDep, schedule: dict[str, Any] = Body(...)
+    service: ServiceDep, _auth: AuthDep, schedule: Annotated[dict[str, Any], Body()]
 ) -> dict[str, Any]:
     """Make a saved schedule the plan in force, once it passes the validity rules."""
     return service.load_schedule(schedule).to_json()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
@@ -26,9 +26,12 @@ def record(service: ServiceDep) -> dict[str, Any]:
 
 @router.post("/start", response_model=SimulationStatus)
 def start(
-    service: ServiceDep, _auth: AuthDep, body: SimulationStart = Body(default_factory=SimulationStart)
+    service: ServiceDep,
+    _auth: AuthDep,
+    body: Annotated[SimulationStart | None, Body()] = None,
 ) -> dict[str, Any]:
     """Start or resume executing the plan in force."""
+    body = body or SimulationStart()
     return service.start_simulation(body.speed, paced=body.paced)
 
 

@@ -33,10 +33,15 @@ _RESULTS = {
         "content": {
             m: {}
             for m in (
-                "application/sparql-results+json", "application/sparql-results+xml",
-                "text/csv", "text/tab-separated-values", "text/turtle",
-                "application/n-triples", "application/ld+json", "application/rdf+xml",
-            )  # fmt: skip
+                "application/sparql-results+json",
+                "application/sparql-results+xml",
+                "text/csv",
+                "text/tab-separated-values",
+                "text/turtle",
+                "application/n-triples",
+                "application/ld+json",
+                "application/rdf+xml",
+            )
         },
     }
 }

@@ -118,6 +118,9 @@ class HolonSystem:
         self.queries = 0
         self.running = False  # the simulation is RUNNING (after its start event)
         self.participants: dict[str, list[tuple[str, str]]] = {}  # op -> (holon, role)
+        # stations where no new operation may start: a failure is pending on them (SA21:
+        # the running operation finishes, nothing else starts) - see lmas_kg.disruption
+        self.held_stations: set[str] = set()
 
     @property
     def now(self) -> float:

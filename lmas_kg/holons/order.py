@@ -34,7 +34,10 @@ def next_unstarted(system: HolonSystem, ops: Iterable[str]) -> list[str]:
 
 
 def try_start(system: HolonSystem, candidates: Iterable[str]) -> None:
-    todo = [c for c in candidates if c not in system.started]
+    held = system.held_stations
+    todo = [
+        c for c in candidates if c not in system.started and system.local.ops[c].station not in held
+    ]
     if not todo:
         return
     rows = system.select("order_ready_operations", candidates=iris(todo), now=dbl(system.now + EPS))

@@ -4,18 +4,35 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.schedule import Schedule
 
 
-def _progress_line(p: Progress) -> None:
+def _format_progress(p: Progress) -> str:
     incumbent = "-" if p.incumbent_s is None else f"{p.incumbent_s:.1f} s"
     bound = "-" if p.bound_s is None else f"{p.bound_s:.1f} s"
     gap = "-" if p.gap is None else f"{100 * p.gap:.2f} %"
-    line = f"  {p.elapsed_s:6.1f} s  incumbent {incumbent}  bound {bound}  gap {gap}"
-    print("\r" + line.ljust(78), end="", file=sys.stderr, flush=True)
+    return f"  {p.elapsed_s:6.1f} s  incumbent {incumbent}  bound {bound}  gap {gap}"
+
+
+def _live_progress_line(p: Progress) -> None:
+    """On a terminal: one line, rewritten in place."""
+    print("\r" + _format_progress(p).ljust(78), end="", file=sys.stderr, flush=True)
+
+
+class _ProgressLog:
+    """Not on a terminal (a log, a pipe): one line per new incumbent or bound."""
+
+    def __init__(self) -> None:
+        self.last: tuple[float | None, float | None] = (None, None)
+
+    def __call__(self, p: Progress) -> None:
+        if (p.incumbent_s, p.bound_s) != self.last:
+            self.last = (p.incumbent_s, p.bound_s)
+            print(_format_progress(p), file=sys.stderr, flush=True)
 
 
 def summary(schedule: Schedule) -> str:
@@ -47,11 +64,12 @@ def run_plan(args: argparse.Namespace) -> int:
     except InvalidInput as exc:
         print(exc, file=sys.stderr)
         return 1
-    case = read_case(store)
+    case = replace(read_case(store), name=case_dir.resolve().name)
     limit = args.time_limit or case.orders.optimization.time_limit_s
-    progress = None if args.quiet else _progress_line
+    live = sys.stderr.isatty()
+    progress = None if args.quiet else (_live_progress_line if live else _ProgressLog())
     schedule = plan(case, time_limit_s=limit, threads=args.threads, progress=progress)
-    if progress is not None:
+    if progress is not None and live:
         print(file=sys.stderr)
     store_schedule(store, schedule)
     stored = read_schedule(store)

@@ -148,6 +148,9 @@ class Solution:
     sequence: dict[str, list[str]]  # assembly -> its operations in execution order
     transport_start: dict[str, int]  # destination op -> transport start tick
     makespan: int = 0
+    # set by the exact model: each unit's stations in order, each transport's transporter
+    unit_seq: dict[str, list[int]] | None = None
+    transporter_of: dict[str, str] | None = None
 
     def finish(self, inst: Instance) -> None:
         self.makespan = max(
@@ -444,7 +447,24 @@ class Slot:
     frozen_id: str | None = None
 
 
-def slot_pool(inst: Instance, hint: Solution | None, extra_per_kind: int = 1) -> list[Slot]:
+def candidate_kinds(inst: Instance, hint: Solution | None, top: int) -> dict[str, set[str]]:
+    """Per open operation: its `top` fastest station types, plus the one the hint uses."""
+    out: dict[str, set[str]] = {}
+    for o in inst.problem.open_operations:
+        ranked = sorted(inst.p[o.id], key=lambda k: (inst.p[o.id][k], k))
+        keep = set(ranked[:top])
+        if hint is not None and o.id in hint.op_station:
+            keep.add(hint.stations[hint.op_station[o.id]].kind)
+        out[o.id] = keep
+    return out
+
+
+def slot_pool(
+    inst: Instance,
+    hint: Solution | None,
+    extra_per_kind: int = 1,
+    kinds_for: dict[str, set[str]] | None = None,
+) -> list[Slot]:
     """Candidate station instances: every standing/past station, then per station type as
     many as the hint uses plus `extra_per_kind` (bounded by how many could coexist)."""
     prob = inst.problem
@@ -459,7 +479,8 @@ def slot_pool(inst: Instance, hint: Solution | None, extra_per_kind: int = 1) ->
     demand: dict[str, int] = {}
     for o in prob.open_operations:
         for k in inst.p[o.id]:
-            demand[k] = demand.get(k, 0) + 1
+            if kinds_for is None or k in kinds_for[o.id]:
+                demand[k] = demand.get(k, 0) + 1
     for kind in prob.buildable_kinds:
         if kind.id not in demand:
             continue
@@ -530,11 +551,20 @@ class PlanningModel:
         slots: list[Slot],
         horizon: int,
         exact_units: dict[str, list[int]] | None = None,
+        exact: bool = False,
+        kinds_for: dict[str, set[str]] | None = None,
     ):
         self.inst = inst
+        # candidate station types per operation (None: every capable type)
+        self.kinds_for = kinds_for
         self.slots = slots
         self.H = horizon
         self.exact_units = exact_units
+        # exact: units and transporters are routed explicitly (pairwise travel), no
+        # allowances; meant for small problems planned from scratch
+        self.exact = exact
+        if exact and (inst.problem.state.stations or inst.problem.frozen):
+            raise ValueError("the exact model plans from scratch only")
         self.m = cp_model.CpModel()
         self._build()
 
@@ -543,7 +573,11 @@ class PlanningModel:
         inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
         frozen = prob.frozen
         fstations = prob.state.stations
-        cells_all = sorted(set(inst.cluster) | {fs.cell for fs in fstations.values()})
+        cells_all = sorted(
+            set(inst.cluster)
+            | {fs.cell for fs in fstations.values()}
+            | {c for s in self.slots for c in s.cells}
+        )
         self.frozen_setup: dict[int, int] = {}
         self.present: dict[int, cp_model.IntVar] = {}
         self.zcell: dict[tuple[int, Cell], cp_model.IntVar] = {}
@@ -581,7 +615,7 @@ class PlanningModel:
                 st = m.NewIntVar(inst.now, H, f"st{s.index}")
                 dis = m.NewIntVar(inst.now, H, f"dis{s.index}")
                 m.Add(dis >= st + setup_t).OnlyEnforceIf(pres)
-                if self.exact_units is None:
+                if self.exact_units is None and not self.exact:
                     lead = max(
                         (inst.unit_delta[e] for e, _ in prob.kind_by_id[s.kind].needs),
                         default=0,
@@ -618,7 +652,10 @@ class PlanningModel:
                     self.present[b.index]
                 )
         # ............................................................ equipment
-        if self.exact_units is None:
+        self.unit_lit: dict[tuple[int, str], cp_model.IntVar] = {}
+        if self.exact:
+            self._build_exact_units()
+        elif self.exact_units is None:
             for e, capacity in inst.capacity.items():
                 ivs, dem = [], []
                 for s in self.slots:
@@ -716,6 +753,8 @@ class PlanningModel:
             c = m.NewIntVar(0, prob.cols - 1, "")
             self.op_row[op.id], self.op_col[op.id] = r, c
             for kind_id, p in inst.p[op.id].items():
+                if self.kinds_for is not None and kind_id not in self.kinds_for[op.id]:
+                    continue
                 for s in slots_of_kind.get(kind_id, []):
                     y = m.NewBoolVar(f"y_{op.id}_{s.index}")
                     self.assign[(op.id, s.index)] = y
@@ -749,6 +788,7 @@ class PlanningModel:
         # ............................................................ assemblies
         self.arcs: dict[tuple[str, str, str], cp_model.IntVar] = {}
         tr_ivs, tr_dem = [], []
+        self.tinfo: dict[str, tuple] = {}  # op -> (start, end, moved, pick-up row, col)
         self.tstart: dict[str, cp_model.IntVar] = {}
         self.moved: dict[str, cp_model.IntVar] = {}
         tdelta = inst.transporter_delta
@@ -814,6 +854,19 @@ class PlanningModel:
                     if x is not None:
                         m.Add(ts >= self.end[x]).OnlyEnforceIf(lit)
                 m.Add(ts + tdur <= self.start[y])
+                if self.exact:
+                    prow = m.NewIntVar(0, prob.rows - 1, "")
+                    pcol = m.NewIntVar(0, prob.cols - 1, "")
+                    for x, lit in incoming[y]:
+                        if x is not None:
+                            m.Add(prow == self.op_row[x]).OnlyEnforceIf(lit)
+                            m.Add(pcol == self.op_col[x]).OnlyEnforceIf(lit)
+                    tend_x = m.NewIntVar(0, H, "")
+                    m.Add(tend_x == ts + tdur)
+                    self.tinfo[y] = (ts, tend_x, moved, prow, pcol)
+                    self.tstart[y] = ts
+                    self.moved[y] = moved
+                    continue
                 size = m.NewIntVar(0, H, "")
                 m.Add(size == tdur + tdelta)
                 tend = m.NewIntVar(0, H, "")
@@ -822,9 +875,12 @@ class PlanningModel:
                 tr_dem.append(1)
                 self.tstart[y] = ts
                 self.moved[y] = moved
+        if self.exact:
+            self._build_exact_transporters()
+            tr_ivs = []
         for t in prob.transporters:
             r = ticks(t.release_s)
-            if r > 0:
+            if r > 0 and not self.exact:
                 tr_ivs.append(m.NewIntervalVar(0, r, r, ""))
                 tr_dem.append(1)
         if tr_ivs and len(tr_ivs) > len(prob.transporters):
@@ -836,12 +892,137 @@ class PlanningModel:
             m.Add(self.makespan >= self.end[o.id])
         m.Minimize(self.makespan)
 
+
+    # ..................................................................... exact routing
+    def _travel_table(self, speed_m_s: float) -> list[int]:
+        prob = self.inst.problem
+        return [ticks(d * prob.cell_size_m / speed_m_s) for d in range(prob.rows + prob.cols + 1)]
+
+    def _distance(self, r1, c1, r2, c2) -> cp_model.IntVar:
+        """Manhattan cell distance of two (row, col) expressions, as a variable."""
+        m, prob = self.m, self.inst.problem
+        dr = m.NewIntVar(0, prob.rows, "")
+        dc = m.NewIntVar(0, prob.cols, "")
+        m.AddAbsEquality(dr, r1 - r2)
+        m.AddAbsEquality(dc, c1 - c2)
+        d = m.NewIntVar(0, prob.rows + prob.cols, "")
+        m.Add(d == dr + dc)
+        return d
+
+    def _timed(self, dist: cp_model.IntVar, table: list[int]) -> cp_model.LinearExprT:
+        if all(table[d] == d * table[1] for d in range(len(table))) if len(table) > 1 else True:
+            return dist * (table[1] if len(table) > 1 else 0)
+        t = self.m.NewIntVar(0, max(table), "")
+        self.m.AddElement(dist, table, t)
+        return t
+
+    def _build_exact_units(self) -> None:
+        """Each slot picks its units; a unit used by two slots travels between their cells.
+
+        `u[s,j]` puts unit j in slot s (exactly the type's counts). A unit's first station
+        starts no earlier than its release plus the trip from its start cell; two slots
+        sharing a unit are ordered, the later one setting up no earlier than the earlier
+        one dissolves plus the trip between their cells. Constraining every pair (not only
+        consecutive stations) is exact: Manhattan trips obey the triangle inequality (and
+        ceil(a + b) <= ceil(a) + ceil(b)).
+        """
+        m, prob = self.m, self.inst.problem
+        new = [s for s in self.slots if s.frozen_id is None]
+        needs = {s.index: dict(prob.kind_by_id[s.kind].needs) for s in new}
+        for s in new:
+            pres, st = self.present[s.index], self.setup_v[s.index]
+            for e, n in needs[s.index].items():
+                lits = []
+                for u in prob.units_of_type(e):
+                    lit = m.NewBoolVar(f"u{s.index}_{u.id}")
+                    self.unit_lit[(s.index, u.id)] = lit
+                    lits.append(lit)
+                    trip = sum(
+                        self.zcell[(s.index, c)] * prob.travel_ticks(u.speed_m_s, u.cell, c)
+                        for c in s.cells
+                    )
+                    m.Add(st >= ticks(u.release_s) + trip).OnlyEnforceIf(lit)
+                m.Add(sum(lits) == n * pres)
+        tables: dict[float, list[int]] = {}
+        for a, b in itertools.combinations(new, 2):
+            shared = set(needs[a.index]) & set(needs[b.index])
+            if not shared:
+                continue
+            d = self._distance(self.row[a.index], self.col[a.index], self.row[b.index],
+                               self.col[b.index])  # fmt: skip
+            first = m.NewBoolVar("")  # a before b
+            timed: dict[float, cp_model.LinearExprT] = {}
+            for e in sorted(shared):
+                for u in prob.units_of_type(e):
+                    v = u.speed_m_s
+                    if v not in timed:
+                        tables.setdefault(v, self._travel_table(v))
+                        timed[v] = self._timed(d, tables[v])
+                    la, lb = self.unit_lit[(a.index, u.id)], self.unit_lit[(b.index, u.id)]
+                    sa, sb = self.setup_v[a.index], self.setup_v[b.index]
+                    da, db = self.dissolve_v[a.index], self.dissolve_v[b.index]
+                    m.Add(sb >= da + timed[v]).OnlyEnforceIf([la, lb, first])
+                    m.Add(sa >= db + timed[v]).OnlyEnforceIf([la, lb, first.Not()])
+
+    def _build_exact_transporters(self) -> None:
+        """Each transport picks a transporter; two on one transporter are ordered with the
+        empty trip from the first drop-off to the second pick-up (first trips from the
+        transporter's start cell). Trips at the slowest transporter's speed."""
+        m, prob, inst = self.m, self.inst.problem, self.inst
+        trs = list(prob.transporters)
+        if not trs or not self.tinfo:
+            return
+        table = inst.transport_ticks
+        self.tr_lit: dict[tuple[str, str], cp_model.IntVar] = {}
+        ys = sorted(self.tinfo)
+        for y in ys:
+            ts, _, moved, prow, pcol = self.tinfo[y]
+            if len(trs) == 1:
+                self.tr_lit[(y, trs[0].id)] = moved
+            else:
+                lits = [m.NewBoolVar(f"q_{y}_{t.id}") for t in trs]
+                for t, lit in zip(trs, lits, strict=True):
+                    self.tr_lit[(y, t.id)] = lit
+                m.Add(sum(lits) == moved)
+            for t in trs:
+                d0 = self._distance(prow, pcol, t.cell[0], t.cell[1])
+                m.Add(ts >= ticks(t.release_s) + self._timed(d0, table)).OnlyEnforceIf(
+                    self.tr_lit[(y, t.id)]
+                )
+        for y1, y2 in itertools.combinations(ys, 2):
+            ts1, te1, _, pr1, pc1 = self.tinfo[y1]
+            ts2, te2, _, pr2, pc2 = self.tinfo[y2]
+            e12 = self._timed(
+                self._distance(self.op_row[y1], self.op_col[y1], pr2, pc2), table
+            )
+            e21 = self._timed(
+                self._distance(self.op_row[y2], self.op_col[y2], pr1, pc1), table
+            )
+            first = m.NewBoolVar("")
+            for t in trs:
+                l1, l2 = self.tr_lit[(y1, t.id)], self.tr_lit[(y2, t.id)]
+                m.Add(ts2 >= te1 + e12).OnlyEnforceIf([l1, l2, first])
+                m.Add(ts1 >= te2 + e21).OnlyEnforceIf([l1, l2, first.Not()])
+
     # ..................................................................... hint
-    def add_hint(self, sol: Solution, mapping: dict[int, int]) -> None:
+    def add_hint(
+        self,
+        sol: Solution,
+        mapping: dict[int, int],
+        unit_seq: dict[str, list[int]] | None = None,
+        transporter_of: dict[str, str] | None = None,
+    ) -> None:
         m, prob, inst = self.m, self.inst.problem, self.inst
         del m
         self._hinted: set[int] = set()
         used = {mapping[i]: st for i, st in enumerate(sol.stations)}
+        if self.unit_lit and unit_seq is not None:
+            on = {(mapping[i], u) for u, seq in unit_seq.items() for i in seq}
+            for k, lit in self.unit_lit.items():
+                self._hint(lit, 1 if k in on else 0)
+        if getattr(self, "tr_lit", None) and transporter_of is not None:
+            for (y, t), lit in self.tr_lit.items():
+                self._hint(lit, 1 if transporter_of.get(y) == t else 0)
         for s in self.slots:
             if s.frozen_id is not None:
                 if s.index in used and not isinstance(self.dissolve_v[s.index], int):
@@ -966,6 +1147,19 @@ class PlanningModel:
             y: solver.Value(ts) for y, ts in self.tstart.items() if solver.Value(self.moved[y])
         }
         sol = Solution(stations, op_station, op_start, sequence, transport_start)
+        if self.exact:
+            useq: dict[str, list[int]] = {u.id: [] for u in prob.units}
+            for (si, u), lit in self.unit_lit.items():
+                if solver.Value(lit):
+                    useq[u].append(index_of[si])
+            for u in useq:
+                useq[u].sort(key=lambda i: (stations[i].setup, i))
+            sol.unit_seq = useq
+            sol.transporter_of = {
+                y: t
+                for (y, t), lit in getattr(self, "tr_lit", {}).items()
+                if y in transport_start and solver.Value(lit)
+            }
         sol.finish(inst)
         return sol
 
@@ -977,6 +1171,7 @@ class PlanningModel:
 class Realised:
     schedule: Schedule
     unit_sequences: dict[str, list[int]]  # unit -> station indices in the solution
+    transporter_of: dict[str, str] = field(default_factory=dict)  # destination op -> id
 
 
 def realise(
@@ -1020,6 +1215,8 @@ def realise(
                 dissolve_s[i] = max(fs.ready_s, real_end.get(i, fs.ready_s), state.now_s)
         else:
             dissolve_s[i] = max(ready, real_end.get(i, ready))
+    if unit_sequences is None and sol.unit_seq is not None:
+        unit_sequences = sol.unit_seq
     if unit_sequences is None:
         station_units, moves, unit_seq = _colour_units(inst, sol, dissolve_s)
     else:
@@ -1083,18 +1280,25 @@ def realise(
             ts = sol.transport_start.get(y)
             if ts is None:
                 ts = ticks(op_end[x])
-            jobs.append((ts - inst.transporter_delta, ts, a.id, cx, cy))
+            jobs.append((ts - inst.transporter_delta, ts, a.id, cx, cy, y))
     transports = list(state.history.transports) if state.history is not None else []
-    for _, ts, asm, cx, cy in sorted(jobs):
+    given = sol.transporter_of
+    if given is not None:  # the exact model's own assignment: in order of start
+        jobs = [(ts, ts, asm, cx, cy, y) for _, ts, asm, cx, cy, y in jobs]
+    used_by: dict[str, str] = {}
+    for _, ts, asm, cx, cy, y in sorted(jobs):
         start = seconds(ts)
         free = [
             t
             for t in tr_pos
             if tr_free[t] + prob.travel_s(tr_speed[t], tr_pos[t], cx) <= start + 1e-9
         ]
+        if given is not None and y in given:
+            free = [t for t in free if t == given[y]]
         if not free:
             raise RuntimeError(f"no free transporter for {asm} at {start} s")
         t = min(free, key=lambda t: (prob.cells_apart(tr_pos[t], cx), tr_free[t], t))
+        used_by[y] = t
         end = start + prob.travel_s(tr_speed[t], cx, cy)
         transports.append(PlannedTransport(asm, t, cx, cy, start, end))
         tr_pos[t] = cy
@@ -1113,7 +1317,7 @@ def realise(
         transports=sorted(transports, key=lambda t: (t.start_s, t.assembly)),
         equipment_moves=sorted(moves, key=lambda m: (m.start_s, m.equipment)),
     )
-    return Realised(sched, unit_seq)
+    return Realised(sched, unit_seq, used_by)
 
 
 def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
@@ -1225,6 +1429,7 @@ def search(
     tighten_share: float = 0.3,
     mode: str = "mono",
     after_first=None,
+    candidates: int | None = None,
 ) -> SearchResult:
     """Greedy hint, CP-SAT over the slot pool (LNS or monolithic), exact-travel tightening."""
     tracker = tracker or ProgressTracker()
@@ -1236,14 +1441,26 @@ def search(
     if hint is None:
         return SearchResult(None, None, 0, "infeasible", None, None, ["greedy found no plan"])
     best = hint
-    best_sched = realise(inst, hint).schedule
+    real0 = realise(inst, hint)
+    best_sched = real0.schedule
     tracker.solution(best_sched.makespan_s, "greedy")
     notes.append(f"greedy makespan {best_sched.makespan_s:.1f} s")
     if after_first is not None:
         after_first()  # e.g. the lower bounds, once a first schedule is in hand
-    slots = slot_pool(inst, hint)
+    if is_small(problem):
+        return exact_search(
+            inst, hint, real0, t0 + time_limit_s, threads, tracker, seed, notes, log=log
+        )
+    open_ops = problem.open_operations
+    avg_options = sum(len(inst.p[o.id]) for o in open_ops) / max(1, len(open_ops))
+    if candidates is None:
+        candidates = CANDIDATES if avg_options > CANDIDATES_ABOVE else 0
+    kinds_for = candidate_kinds(inst, hint, candidates) if candidates else None
+    if kinds_for is not None:
+        notes.append(f"candidate station types per operation: best {candidates}")
+    slots = slot_pool(inst, hint, kinds_for=kinds_for)
     mapping = map_hint(inst, slots, hint)
-    model = PlanningModel(inst, slots, horizon=hint.makespan)
+    model = PlanningModel(inst, slots, horizon=hint.makespan, kinds_for=kinds_for)
     tracker.set_phase("search")
     deadline = t0 + time_limit_s * (1.0 - tighten_share)
     optimal = False
@@ -1281,6 +1498,100 @@ def search(
         tracker.first_solution_s,
         tracker.best_solution_s,
         notes + ([] if not optimal else ["restricted model solved to optimality"]),
+    )
+
+
+CANDIDATES = 3  # station types per operation in the CP model of flexible cases...
+CANDIDATES_ABOVE = 8.0  # ...when operations have more options than this on average
+EXACT_MAX_OPS = 16  # the exact model (all cells, explicit routing) up to this size
+
+
+def is_small(problem: PlanningProblem) -> bool:
+    """Small enough for the exact model: few operations, planned from scratch."""
+    st = problem.state
+    return (
+        0 < len(problem.open_operations) <= EXACT_MAX_OPS
+        and not st.operations
+        and not st.stations
+        and bool(problem.allowed_cells)
+    )
+
+
+def exact_slot_pool(inst: Instance) -> list[Slot]:
+    """One slot per operation a station type can do (never fewer than an optimum needs:
+    a station holds at least one operation), each with every allowed cell."""
+    prob = inst.problem
+    demand: dict[str, int] = {}
+    for o in prob.open_operations:
+        for k in inst.p[o.id]:
+            demand[k] = demand.get(k, 0) + 1
+    slots: list[Slot] = []
+    for kind in prob.buildable_kinds:
+        for _ in range(demand.get(kind.id, 0)):
+            slots.append(Slot(len(slots), kind.id, tuple(prob.allowed_cells)))
+    return slots
+
+
+def exact_in_ticks(inst: Instance) -> bool:
+    """Are all durations whole ticks (so the exact model's bound bounds the problem)?"""
+    prob = inst.problem
+
+    def whole(x: float) -> bool:
+        return abs(x * TICKS_PER_S - round(x * TICKS_PER_S)) < 1e-6
+
+    times = [t for o in prob.operations for _, t in o.options]
+    times += [k.setup_s for k in prob.station_kinds] + [o.release_s for o in prob.operations]
+    times += [u.release_s for u in (*prob.units, *prob.transporters)]
+    dmax = prob.rows + prob.cols
+    for v in {u.speed_m_s for u in (*prob.units, *prob.transporters)}:
+        times += [d * prob.cell_size_m / v for d in range(dmax + 1)]
+    if len({t.speed_m_s for t in prob.transporters}) > 1:
+        return False
+    return all(whole(t) for t in times)
+
+
+def exact_search(
+    inst: Instance,
+    hint: Solution,
+    real0: Realised,
+    deadline: float,
+    threads: int,
+    tracker: ProgressTracker,
+    seed: int,
+    notes: list[str],
+    log: bool = False,
+) -> SearchResult:
+    """Small problems: the exact model (every allowed cell, one slot per operation a type
+    can do, explicit unit and transporter routing), warm-started from the greedy."""
+    slots = exact_slot_pool(inst)
+    mapping = map_hint(inst, slots, hint)
+    model = PlanningModel(inst, slots, horizon=hint.makespan, exact=True)
+    if mapping is not None:
+        model.add_hint(hint, mapping, real0.unit_sequences, real0.transporter_of)
+    tracker.set_phase("exact")
+    res = model.solve(max(0.2, deadline - time.monotonic()), threads, tracker, log=log, seed=seed)
+    notes.append(f"exact model {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
+    best, best_sched = hint, real0.schedule
+    if res.solution is not None:
+        sched = realise(inst, res.solution).schedule
+        if sched.makespan_s <= best_sched.makespan_s + 1e-9:
+            best, best_sched = res.solution, sched
+    bound = 0
+    if exact_in_ticks(inst):
+        if res.status == "OPTIMAL":
+            bound = ticks(best_sched.makespan_s, up=False)
+        elif res.status == "FEASIBLE":
+            bound = res.bound
+        if bound:
+            notes.append(f"exact model bound {seconds(bound):.1f} s")
+    return SearchResult(
+        best,
+        best_sched,
+        bound,
+        "feasible",
+        tracker.first_solution_s,
+        tracker.best_solution_s,
+        notes,
     )
 
 

@@ -18,7 +18,7 @@ import time
 
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning import cpsat
-from lmas_kg.planning.problem import PlanningProblem, PlanningState
+from lmas_kg.planning.problem import PlanningProblem, PlanningState, seconds
 from lmas_kg.planning.progress import ProgressCallback, ProgressTracker
 from lmas_kg.planning.schedule import Schedule
 
@@ -96,6 +96,10 @@ def plan(
     if "lb" not in found:
         bounds_now()
     lb, sources = float(found["lb"]), dict(found["sources"])
+    if result.bound_ticks:
+        # the exact model's own bound (small cases, whole-tick durations): a true bound
+        sources["exact-cpsat"] = seconds(result.bound_ticks)
+        lb = max(lb, sources["exact-cpsat"])
     elapsed = round(time.monotonic() - t0, 3)
     if result.schedule is None:
         status = "infeasible" if result.status == "infeasible" else "timeout"

@@ -37,6 +37,9 @@ class Execution:
         self.noise = noise
         self.clock = Clock(speed)
         self.wall_time_s = 0.0
+        # called after every (re)build with the execution, e.g. the switch mechanism holon
+        # of lmas_kg.disruption re-arming its failures on a reset
+        self.build_hooks: list = []
         self._build()
 
     def _build(self) -> None:
@@ -46,6 +49,8 @@ class Execution:
         for module in RULE_MODULES:
             module.register(self.system)
         self.configured = False
+        for hook in self.build_hooks:
+            hook(self)
 
     def _running(self, _: SimulationStarted) -> None:
         self.system.running = True
@@ -79,6 +84,9 @@ class Execution:
         self.clock.reset()
         self.store.clear_graph(ns.EXECUTION_GRAPH)
         self.wall_time_s = 0.0
+        # called after every (re)build with the execution, e.g. the switch mechanism holon
+        # of lmas_kg.disruption re-arming its failures on a reset
+        self.build_hooks: list = []
         self._build()
 
     def set_time(self, t: float) -> None:

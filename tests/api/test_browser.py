@@ -33,8 +33,14 @@ def page(ui_server: Server):
         browser = p.chromium.launch(
             executable_path=CHROMIUM,
             headless=True,
-            args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                  "--disable-background-networking", "--no-first-run"],  # fmt: skip
+            args=[
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-dev-shm-usage",
+                "--disable-background-networking",
+                "--no-first-run",
+            ],
         )
         context = browser.new_context(viewport={"width": 1400, "height": 1000})
         page = context.new_page()
@@ -76,7 +82,7 @@ def test_operator_page_case_order_gantt_and_holons(page):
     shot(page, "operator-planned.png")
 
     # 4. start the paced simulation: holons appear and change state, executed bars grow
-    page.fill("#speed", "3000")
+    page.fill("#speed", "500")
     page.click("#sim-start")
     row = page.locator("tr[data-holon='OH-ORDER_1'] td.state")
     row.wait_for()
@@ -86,21 +92,20 @@ def test_operator_page_case_order_gantt_and_holons(page):
         " return c && c.textContent !== s; }",
         arg=first,
     )
-    page.wait_for_selector("#gantt-svg rect.exec")
-    page.wait_for_selector("#gantt-now")
-    shot(page, "operator-executing.png")
-
-    # 5. pause an order holon from its row, then the whole simulation
     page.wait_for_function(
         "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
         " === 'IN_PROCESS'"
     )
+
+    # 5. pause an order holon from its row, then the whole simulation
     page.click("tr[data-holon='OH-ORDER_1'] button.holon-pause")
     page.wait_for_function(
-        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
-        " === 'PAUSED'"
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent === 'PAUSED'"
     )
     page.click("tr[data-holon='OH-ORDER_1'] button.holon-unpause")
+    page.wait_for_selector("#gantt-svg rect.exec")
+    page.wait_for_selector("#gantt-now", state="attached")
+    shot(page, "operator-executing.png")
     page.click("#sim-pause")
     page.wait_for_function("document.body.dataset.simulation === 'paused'")
     shot(page, "operator-paused.png")

@@ -151,7 +151,9 @@ def test_bad_knowledge_is_a_problem_listing_violations_and_nothing_is_stored(
         assert unknown["violations"][0]["file"] == "x.json"
 
         bad_json = c.put(
-            "/knowledge", content=b'{"shop_floor.json": ', headers={"content-type": "application/json"}
+            "/knowledge",
+            content=b'{"shop_floor.json": ',
+            headers={"content-type": "application/json"},
         )
         assert_problem(bad_json, 422)
         assert c.get("/knowledge").json() == before
@@ -161,7 +163,9 @@ def test_bad_orders_are_rejected_with_violations(planned_server: Server):
     with planned_server.client() as c:
         bad = tiny_order("ORDER_9")
         bad["orders"][0]["items"][0]["assembly_type"] = "NO_SUCH_TYPE"
-        bad["orders"].append({"id": "ORDER_1", "items": [{"assembly_type": "ASM_A", "quantity": 1}]})
+        bad["orders"].append(
+            {"id": "ORDER_1", "items": [{"assembly_type": "ASM_A", "quantity": 1}]}
+        )
         body = assert_problem(c.post("/orders", json=bad), 422)
         rules = {v["rule"] for v in body["violations"]}
         assert "order-id-new" in rules and len(rules) >= 2
@@ -202,8 +206,9 @@ def test_ontology_by_content_negotiation(server: Server):
 def test_openapi_and_operator_page(server: Server):
     with server.client() as c:
         spec = c.get("/openapi.json").json()
-        for path in ("/knowledge", "/orders", "/jobs/{job_id}", "/schedule/load", "/snapshot",
-                     "/holons/{holon_id}/pause", "/simulation/time", "/events", "/sparql"):  # fmt: skip
+        paths = ("/knowledge", "/orders", "/jobs/{job_id}", "/schedule/load", "/snapshot",
+                 "/holons/{holon_id}/pause", "/simulation/time", "/events", "/sparql")  # fmt: skip
+        for path in paths:
             assert path in spec["paths"], path
         assert c.get("/docs").status_code == 200
         page = c.get("/")

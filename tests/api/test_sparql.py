@@ -88,7 +88,9 @@ def test_construct_in_every_graph_format(endpoint: str):
         assert len(g) == 7, fmt
         expected = expected or set(g)
         assert set(g) == expected, fmt
-    r = httpx.get(endpoint, params={"query": CONSTRUCT}, headers={"Accept": "application/n-triples"})
+    r = httpx.get(
+        endpoint, params={"query": CONSTRUCT}, headers={"Accept": "application/n-triples"}
+    )
     assert r.headers["content-type"].startswith("application/n-triples")
     assert set(Graph().parse(data=r.text, format="nt")) == expected
 
@@ -123,7 +125,10 @@ def test_post_form_post_direct_and_dataset_parameters(endpoint: str):
     assert 0 < knowledge < everything
     bad = httpx.get(endpoint, params={"query": "SELECT WHERE {"})
     assert bad.status_code == 400 and bad.json()["type"].endswith("sparql-syntax")
-    assert httpx.get(endpoint, params={"query": CLASSES}, headers={"Accept": "image/png"}).status_code == 406
+    assert (
+        httpx.get(endpoint, params={"query": CLASSES}, headers={"Accept": "image/png"}).status_code
+        == 406
+    )
 
 
 def test_update_is_refused_and_nothing_changes(endpoint: str):
@@ -141,9 +146,12 @@ def test_update_is_refused_and_nothing_changes(endpoint: str):
     store = SPARQLUpdateStore(endpoint, endpoint)
     with pytest.raises(Exception):  # noqa: B017 - rdflib raises its HTTP error as-is
         store.update(insert)
-    assert httpx.get(endpoint, params={"query": "ASK { GRAPH <urn:x> { ?s ?p ?o } }"}).json()[
-        "boolean"
-    ] is False
+    assert (
+        httpx.get(endpoint, params={"query": "ASK { GRAPH <urn:x> { ?s ?p ?o } }"}).json()[
+            "boolean"
+        ]
+        is False
+    )
     assert httpx.get(endpoint, params={"update": insert}).status_code == 405
 
 
@@ -201,7 +209,10 @@ def test_an_expensive_query_is_stopped_and_others_are_answered(
 def test_the_result_cap(endpoint: str):
     r = httpx.get(endpoint, params={"query": "SELECT * WHERE { ?s ?p ?o }"})
     assert r.status_code == 422 and r.json()["type"].endswith("result-cap")
-    assert httpx.get(endpoint, params={"query": "SELECT * WHERE { ?s ?p ?o } LIMIT 10"}).status_code == 200
+    assert (
+        httpx.get(endpoint, params={"query": "SELECT * WHERE { ?s ?p ?o } LIMIT 10"}).status_code
+        == 200
+    )
 
 
 def test_service_description(endpoint: str):

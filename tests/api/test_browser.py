@@ -1,10 +1,13 @@
 """The operator page in headless Chromium (Debian's chromium, driven by Playwright): load a
 case, submit an order, see the planner finish and the Gantt chart render, start the
-simulation and see a holon change state, pause an order; screenshots to docs/screenshots/."""
+simulation and see a holon change state, pause an order. Screenshots go to a temporary folder,
+or to docs/screenshots/ when LMAS_SCREENSHOTS=docs (how the ones in docs/ were made)."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -14,7 +17,11 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.skipif(
     CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
 )
-SHOTS = ROOT / "docs" / "screenshots"
+SHOTS = (
+    ROOT / "docs" / "screenshots"
+    if os.environ.get("LMAS_SCREENSHOTS") == "docs"
+    else Path(tempfile.mkdtemp(prefix="lmas-screenshots-"))
+)
 
 
 @pytest.fixture(scope="module")

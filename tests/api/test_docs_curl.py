@@ -1,5 +1,6 @@
-"""The curl examples of docs/api.md work as written against a live server: every `sh` block
-is run, in order, in one bash session with `LMAS` pointing at the server."""
+"""The curl examples of the README's service section work as written against a live server:
+every `sh` block between `<!-- api` and `<!-- /api -->` is run, in order, in one bash session
+with `LMAS` pointing at the server."""
 
 from __future__ import annotations
 
@@ -10,12 +11,17 @@ import subprocess
 import pytest
 from conftest import ROOT, start_server
 
-DOC = ROOT / "docs" / "api.md"
+README = ROOT / "README.md"
+
+
+def api_section() -> str:
+    text = README.read_text(encoding="utf-8")
+    return text[text.index("<!-- api") : text.index("<!-- /api -->")]
 
 
 @pytest.mark.skipif(shutil.which("curl") is None, reason="curl is not installed")
-def test_curl_examples_of_docs_api_md(tmp_path):
-    blocks = re.findall(r"```sh\n(.*?)```", DOC.read_text(encoding="utf-8"), re.DOTALL)
+def test_curl_examples_of_the_readme(tmp_path):
+    blocks = re.findall(r"```sh\n(.*?)```", api_section(), re.DOTALL)
     assert len(blocks) >= 8
     srv = start_server(tmp_path, plan_time_limit_s=5)
     work = tmp_path / "work"

@@ -77,8 +77,13 @@ class MessageBus:
         self._busy = False
         self.handled = 0
 
-    def subscribe(self, event_type: type, handler: Handler) -> None:
-        self._handlers[event_type].append(handler)
+    def subscribe(self, event_type: type, handler: Handler, *, first: bool = False) -> None:
+        """Handle `event_type` with `handler`, after those subscribed before (`first`: before
+        them, e.g. to hold a station before the rules react to its operation's end)."""
+        if first:
+            self._handlers[event_type].insert(0, handler)
+        else:
+            self._handlers[event_type].append(handler)
 
     def publish(self, event: Any) -> None:
         self._queue.append(event)

@@ -18,6 +18,32 @@ def add_run_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--schedule", default=None, help="execute this schedule JSON, do not plan")
     p.add_argument("-o", "--output", default=None, help="output folder (default CASE_DIR/run)")
+    p.add_argument(
+        "--fail",
+        action="append",
+        default=[],
+        metavar="UNIT@OPERATION:STRATEGY",
+        help="fail a unit at the end of an operation (or UNIT@t=SECONDS:STRATEGY); strategy "
+        "LOCAL_FIX, REORGANIZATION or AUTO (default); repeatable",
+    )
+    p.add_argument(
+        "--replan-limit",
+        type=float,
+        default=None,
+        help="re-planning seconds (default --time-limit)",
+    )
+    p.add_argument(
+        "--charge-factor",
+        type=float,
+        default=1.0,
+        help="simulated seconds charged per wall second of re-planning (default 1)",
+    )
+    p.add_argument(
+        "--charge-s",
+        type=float,
+        default=None,
+        help="charge this many simulated seconds per re-plan instead (deterministic)",
+    )
     p.set_defaults(handler=_run)
     return p
 

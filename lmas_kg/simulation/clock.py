@@ -49,6 +49,15 @@ class Clock:
     def after(self, delay: float, fn: Callable[..., Any], *args: Any) -> Timer:
         return self.at(self.now + max(0.0, delay), fn, *args)
 
+    def cancel_where(self, matches: Callable[[Timer], bool]) -> int:
+        """Cancel every pending call for which `matches(timer)` holds; return how many."""
+        n = 0
+        for _, _, timer in self._heap:
+            if not timer.cancelled and matches(timer):
+                timer.cancel()
+                n += 1
+        return n
+
     @property
     def pending(self) -> int:
         return sum(1 for _, _, t in self._heap if not t.cancelled)

@@ -40,6 +40,7 @@ class Execution:
         # called after every (re)build with the execution, e.g. the switch mechanism holon
         # of lmas_kg.disruption re-arming its failures on a reset
         self.build_hooks: list = []
+        self.disruptions = None  # the switch mechanism holon, when failures are injected
         self._build()
 
     def _build(self) -> None:
@@ -84,9 +85,6 @@ class Execution:
         self.clock.reset()
         self.store.clear_graph(ns.EXECUTION_GRAPH)
         self.wall_time_s = 0.0
-        # called after every (re)build with the execution, e.g. the switch mechanism holon
-        # of lmas_kg.disruption re-arming its failures on a reset
-        self.build_hooks: list = []
         self._build()
 
     def set_time(self, t: float) -> None:

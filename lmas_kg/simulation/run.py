@@ -29,12 +29,22 @@ def run_schedule(
     noise: str | NoiseModel | None = None,
     seed: int = 0,
     speed: float | None = None,
+    failures=(),
+    disruption: dict | None = None,
 ) -> ExecutionRecord:
     """Execute `schedule` for the case in the store's knowledge graph; the plan graph is
-    replaced by the schedule first."""
+    replaced by the schedule first. `failures` (`lmas_kg.disruption.FailureSpec`s) are
+    injected and handled by the switch mechanism holon (`disruption`: its options)."""
     model = NoiseModel.parse(noise, seed) if isinstance(noise, str) or noise is None else noise
     store_schedule(store, schedule)
     ex = Execution(store, case, noise=model, speed=speed)
+    if failures:
+        from lmas_kg.disruption import SwitchMechanism
+        from lmas_kg.disruption.record import build_disruption_record
+
+        smh = SwitchMechanism(ex, schedule, list(failures), **(disruption or {}))
+        ex.run()
+        return build_disruption_record(ex, smh)
     ex.run()
     return build_record(ex, schedule)
 
@@ -48,8 +58,11 @@ def run_case(
     threads: int = 2,
     out_dir: Path | str | None = None,
     schedule: Schedule | None = None,
+    failures=(),
+    disruption: dict | None = None,
 ) -> ExecutionRecord:
-    """Load, validate, plan (unless `schedule` is given), simulate and report."""
+    """Load, validate, plan (unless `schedule` is given), simulate and report; `failures`
+    and `disruption` as in `run_schedule`."""
     from lmas_kg.knowledge.loading import load_case
     from lmas_kg.knowledge.violations import InvalidInput
 
@@ -69,7 +82,9 @@ def run_case(
         plan_wall = time.perf_counter() - t0
         if not schedule.operations:
             raise RunError(f"{case_dir}: the planner found no schedule ({schedule.status})")
-    record = run_schedule(store, case, schedule, noise=noise, seed=seed)
+    record = run_schedule(
+        store, case, schedule, noise=noise, seed=seed, failures=failures, disruption=disruption
+    )
     record.extra["planning_wall_s"] = round(plan_wall, 3)
     if out_dir is not None:
         write_outputs(record, Path(out_dir))
@@ -112,10 +127,36 @@ def report(record: ExecutionRecord) -> str:
         + (f", {x['planning_wall_s']:.1f} s planning" if x.get("planning_wall_s") else "")
         + f"   ({num(x.get('simulated_s_per_wall_s'), '')} simulated s per wall s)",
     ]
+    for d in record.disruptions:
+        if d.get("strategy") is None:
+            continue
+        pred = d.get("predicted") or {}
+        shown = ", ".join(f"{k} {v:.1f} s" for k, v in pred.items() if v is not None)
+        lines.append(
+            f"  disruption        {d['unit']} at {d['at_s']:.1f} s ({d.get('station') or '-'}): "
+            f"{d['strategy']} by {d['chosen_by']}, handled in {num(d['handling_duration_s'])}"
+            + (f", replacement {d['replacement']}" if d.get("replacement") else "")
+            + (f"; predicted {shown}" if shown else "")
+            + (f"; {d['fallback']}" if d.get("fallback") else "")
+        )
     return "\n".join(lines)
 
 
 def run_command(args: argparse.Namespace) -> int:
+    try:
+        from lmas_kg.disruption import FailureSpecError, parse_failure
+
+        failures = [parse_failure(f) for f in (getattr(args, "fail", None) or [])]
+    except FailureSpecError as exc:
+        print(f"lmas run: {exc}", file=sys.stderr)
+        return 1
+    disruption = {
+        "replan_limit_s": getattr(args, "replan_limit", None) or args.time_limit,
+        "threads": args.threads,
+        "seed": args.seed,
+        "charge_factor": getattr(args, "charge_factor", 1.0),
+        "charge_s": getattr(args, "charge_s", None),
+    }
     try:
         schedule = Schedule.read(Path(args.schedule)) if args.schedule else None
         record = run_case(
@@ -126,6 +167,8 @@ def run_command(args: argparse.Namespace) -> int:
             threads=args.threads,
             out_dir=None,
             schedule=schedule,
+            failures=failures,
+            disruption=disruption,
         )
     except (RunError, NoiseError, OSError, ValueError) as exc:
         print(f"lmas run: {exc}", file=sys.stderr)

@@ -1,0 +1,167 @@
+"""Putting a new plan in force while the holons run (after a local fix or a reorganisation).
+
+The plan graph names transports and equipment moves by their position in the schedule's
+lists (`transport/3`); the execution graph, the physical world and the holons' memory of
+what has begun refer to those IRIs. A new plan keeps the IRI of every activity it takes
+over (found by its position in the old lists) and gives new activities fresh ones
+(`transport/r2-5`), so nothing that has begun is mistaken for something new.
+
+`put_in_force` then lets the broker hand out the new local schedules: station holons for
+new stations, the local schedules re-read from the graph, the planned wake-ups of the old
+plan cancelled and those of the new plan registered (only for what has not begun).
+"""
+
+from __future__ import annotations
+
+import pyoxigraph as ox
+
+from lmas_kg import namespaces as ns
+from lmas_kg.holons import broker
+from lmas_kg.holons.bus import PlannedTimeReached
+from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.sparql import dbl, iri, text
+from lmas_kg.holons.transitions import state_iri
+from lmas_kg.planning.plan_graph import schedule_to_triples
+from lmas_kg.planning.schedule import Schedule
+from lmas_kg.resources import query
+from lmas_kg.store import KnowledgeStore
+
+STATION_INIT = state_iri("station", "INIT")
+STATION_RESOLVED = state_iri("station", "RESOLVED")
+
+
+def render(name: str, **params: str) -> str:
+    """`queries/disruption/<name>.rq` with its `$parameters` bound (as holons.sparql.render)."""
+    from lmas_kg.holons.sparql import _PARAM
+
+    body = query(f"disruption/{name}.rq")
+    return _PARAM.sub(lambda m: params.get(m.group(1), m.group(0)), body)
+
+
+def default_iris(schedule: Schedule) -> tuple[list[str], list[str]]:
+    """The IRIs `plan_graph.store_schedule` gives the moves and transports of `schedule`."""
+    return (
+        [ns.instance_iri("equipment-move", str(i)) for i in range(len(schedule.equipment_moves))],
+        [ns.instance_iri("transport", str(i)) for i in range(len(schedule.transports))],
+    )
+
+
+def match_iris(
+    new: Schedule,
+    old: Schedule,
+    old_moves: list[str],
+    old_transports: list[str],
+    revision: int,
+) -> tuple[list[str], list[str]]:
+    """IRIs for `new`'s moves and transports: an old one's where `new` keeps it, else fresh."""
+    by_pair = {(m.equipment, m.station): old_moves[i] for i, m in enumerate(old.equipment_moves)}
+    moves = []
+    used: set[str] = set()
+    for i, m in enumerate(new.equipment_moves):
+        it = by_pair.get((m.equipment, m.station))  # a unit moves to a station once
+        if it is None or it in used:
+            it = ns.instance_iri("equipment-move", f"r{revision}-{i}")
+        used.add(it)
+        moves.append(it)
+
+    def key(t):
+        return (
+            t.assembly,
+            t.transporter,
+            tuple(t.from_cell),
+            tuple(t.to_cell),
+            round(t.start_s, 3),
+        )
+
+    tr_key = {key(t): old_transports[i] for i, t in enumerate(old.transports)}
+    transports = []
+    for i, t in enumerate(new.transports):
+        it = tr_key.get(key(t))  # begun ones are copied with their executed start
+        if it is None or it in used:
+            it = ns.instance_iri("transport", f"r{revision}-{i}")
+        used.add(it)
+        transports.append(it)
+    return moves, transports
+
+
+def store_plan(
+    store: KnowledgeStore,
+    schedule: Schedule,
+    move_iris: list[str],
+    transport_iris: list[str],
+    superseded: list[tuple[str, Schedule]] = (),
+) -> None:
+    """Replace the plan graph by `schedule`, its moves and transports named by the given
+    IRIs; the schedules it supersedes are kept there by their figures (hol:supersedes)."""
+    rename: dict[str, str] = {}
+    for i, it in enumerate(move_iris):
+        rename[ns.instance_iri("equipment-move", str(i))] = it
+    for i, it in enumerate(transport_iris):
+        rename[ns.instance_iri("transport", str(i))] = it
+
+    def node(term):
+        if isinstance(term, ox.NamedNode) and term.value in rename:
+            return ox.NamedNode(rename[term.value])
+        return term
+
+    triples = [
+        ox.Triple(node(t.subject), t.predicate, node(t.object))
+        for t in schedule_to_triples(schedule)
+    ]
+    store.replace_graph(ns.PLAN_GRAPH, triples)
+    for ident, old in superseded:
+        store.update(
+            render(
+                "supersede",
+                old=iri(ns.instance_iri("schedule", ident)),
+                id=text(ident),
+                case=text(old.case),
+                status=text(old.status),
+                makespan=dbl(old.makespan_s or 0.0),
+                solveTime=dbl(old.solve_time_s or 0.0),
+            )
+        )
+
+
+def cancel_planned_wakeups(system: HolonSystem) -> int:
+    """Cancel every wake-up the broker registered for the plan (planned times reached)."""
+    publish = system.bus.publish
+    return system.clock.cancel_where(
+        lambda t: t.fn == publish and bool(t.args) and isinstance(t.args[0], PlannedTimeReached)
+    )
+
+
+def cancel_timers(system: HolonSystem, fn, *args) -> int:
+    """Cancel the clock's pending calls of `fn(*args)` (e.g. an arrival of a broken unit)."""
+    return system.clock.cancel_where(lambda t: t.fn == fn and t.args == args)
+
+
+def put_in_force(system: HolonSystem) -> None:
+    """The broker distributes the plan now in the plan graph to the running holons."""
+    system.store.update(render("create_station_holons"))
+    local = system.local
+    local.__dict__.update(broker.read_local_schedules(system).__dict__)
+    cancel_planned_wakeups(system)
+    clock, publish, started = system.clock, system.bus.publish, system.started
+    current = system.writer.current
+    states = {}
+    for r in system.store.select(
+        render("holons_of_class", **{"class": iri(ns.HOL + "StationHolon")})
+    ):
+        states[r["holon"].value] = r["state"].value
+    for op in local.ops.values():
+        if op.iri not in started:
+            clock.at(op.start, publish, PlannedTimeReached("operation", op.iri))
+    for st in local.stations.values():
+        state = current.get(st.holon, states.get(st.holon, STATION_INIT))
+        if state == STATION_INIT:
+            starts = [local.moves[m].start for m in st.moves] or [st.setup_start]
+            clock.at(min(starts), publish, PlannedTimeReached("formation", st.iri))
+        if state != STATION_RESOLVED:
+            clock.at(st.dissolve, publish, PlannedTimeReached("dissolve", st.iri))
+    for m in local.moves.values():
+        if m.iri not in started:
+            clock.at(m.start, publish, PlannedTimeReached("move", m.iri))
+    for t in local.transports.values():
+        if t.iri not in started:
+            clock.at(t.start, publish, PlannedTimeReached("transport", t.iri))

@@ -1,0 +1,284 @@
+"""The factory's state for a reorganisation: a thin adapter from the execution to the planner.
+
+`PlanningState.from_schedule(case, schedule, now)` describes a factory that executed
+`schedule` exactly up to `now`. After a local fix or with noise the execution has drifted
+from its plan, so `as_executed` first writes the plan in force as it really went: every
+begun activity with its executed times (running ones with their expected end), every
+activity not begun no earlier than `now`. The planner then freezes what has begun and
+re-plans the rest from `now`, without the failed units.
+
+`shifted` charges the planning time to the simulated clock: everything the new plan adds
+moves `charge_s` later (nothing new can start while the planner runs), which keeps every
+rule of planning.md, since every constraint between something frozen and something new is
+of the form new >= frozen.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable
+
+from lmas_kg import namespaces as ns
+from lmas_kg.holons.sparql import render, value
+from lmas_kg.knowledge.case import Case
+from lmas_kg.planning.problem import FrozenOperation, FrozenStation, PlanningState
+from lmas_kg.planning.schedule import PlannedTransport, Schedule
+
+EPS_S = 1e-3  # `now` for the planner is the failure time plus this (strictly after it)
+
+
+def _station_iri(station_id: str) -> str:
+    return ns.instance_iri("station", station_id)
+
+
+def as_executed(
+    ex, plan: Schedule, move_iris: list[str], transport_iris: list[str], now: float
+) -> Schedule:
+    """The plan in force rewritten with what really happened up to `now` (see module doc)."""
+    world = ex.world
+    later = now + 2 * EPS_S
+    out = copy.deepcopy(plan)
+    # operations: executed, running, or not begun
+    executed: dict[str, tuple[float, float | None]] = {}
+    for row in ex.store.select(render("executed_operations")):
+        start = value(row.get("start"))
+        if start is not None:
+            end = value(row.get("end"))
+            executed[value(row["id"])] = (float(start), None if end is None else float(end))
+    running_end = {ex.system.local.ops[op].id: end for op, (_, end) in world.running.items()} | {
+        ex.system.local.ops[op].id: now + rest for op, rest in world.held.items()
+    }
+    # begun transports and where they end: the op they deliver to keeps its station
+    transports = []
+    for i, t in enumerate(out.transports):
+        rec = world.transports.get(transport_iris[i])
+        if rec is not None:
+            dur = t.end_s - t.start_s
+            t.start_s, t.end_s = rec[0], rec[1] if rec[1] is not None else rec[0] + dur
+        else:
+            dur = t.end_s - t.start_s
+            t.start_s = max(t.start_s, later)
+            t.end_s = t.start_s + dur
+        transports.append((t, rec is not None))
+    begun_inbound: dict[str, float] = {}  # assembly -> end of its last begun transport
+    for t, begun in transports:
+        if begun:
+            begun_inbound[t.assembly] = max(begun_inbound.get(t.assembly, 0.0), t.end_s)
+    for o in out.operations:
+        if o.id in executed:
+            start, end = executed[o.id]
+            dur = o.end_s - o.start_s
+            o.start_s = start
+            o.end_s = end if end is not None else running_end.get(o.id, start + dur)
+        else:
+            dur = o.end_s - o.start_s
+            o.start_s = max(o.start_s, later, begun_inbound.get(o.assembly, 0.0))
+            o.end_s = o.start_s + dur
+    # stations: as formed (setup begun), or planned no earlier than now
+    for s in out.stations:
+        rec = world.stations.get(_station_iri(s.id))
+        setup = s.ready_s - s.setup_start_s
+        if rec is not None and rec.setup_start is not None:
+            s.setup_start_s = rec.setup_start
+            s.ready_s = rec.ready if rec.ready is not None else rec.setup_start + setup
+        elif s.setup_start_s < later:
+            s.setup_start_s, s.ready_s = later, later + setup
+        if rec is not None and rec.dissolve is not None:
+            s.dissolve_s = rec.dissolve
+        else:
+            s.dissolve_s = max(s.dissolve_s, later, s.ready_s)
+    for i, m in enumerate(out.equipment_moves):
+        rec = world.moves.get(move_iris[i])
+        dur = m.end_s - m.start_s
+        if rec is not None:
+            m.start_s, m.end_s = rec[0], rec[1] if rec[1] is not None else rec[0] + dur
+        else:
+            m.start_s = max(m.start_s, later)
+            m.end_s = m.start_s + dur
+    ends = [o.end_s for o in out.operations]
+    out.makespan_s = max(ends) if ends else None
+    out.status = "executing"
+    return out
+
+
+def planning_state(
+    case: Case,
+    ex,
+    plan: Schedule,
+    move_iris: list[str],
+    transport_iris: list[str],
+    now: float,
+    failed_units: Iterable[str],
+) -> tuple[PlanningState, Schedule]:
+    """The planner's state at `now` (just after the failure) and the as-executed plan."""
+    executed = as_executed(ex, plan, move_iris, transport_iris, now)
+    return state_from_schedule(case, executed, now + EPS_S, failed_units), executed
+
+
+def state_from_schedule(
+    case: Case, schedule: Schedule, now_s: float, failed_units: Iterable[str] = ()
+) -> PlanningState:
+    """`PlanningState.from_schedule` with two repairs (see the disruption report):
+
+    - an operation not begun is frozen only when the *last* transport into its cell before
+      it has begun (the sub-assembly is on its way there or waits there); the planner's
+      version froze every later operation of an assembly that had once been carried to the
+      same cell, so little was left to re-plan;
+    - every unit of a kept station has its move in the history, also a unit that has not
+      left yet (the planner emits no moves for kept stations, so it would never arrive).
+    """
+    failed = frozenset(failed_units)
+    ops_by_asm: dict[str, list] = {}
+    for o in schedule.operations:
+        ops_by_asm.setdefault(o.assembly, []).append(o)
+    frozen: dict[str, FrozenOperation] = {}
+    stranded: dict[str, tuple] = {}
+    by_id = {s.id: s for s in schedule.stations}
+    for asm, ops in ops_by_asm.items():
+        ops.sort(key=lambda o: (o.start_s, o.id))
+        for o in ops:
+            if o.start_s < now_s:
+                frozen[o.id] = FrozenOperation(o.id, o.station, o.start_s, o.end_s)
+        begun = [t for t in schedule.transports if t.assembly == asm and t.start_s < now_s]
+        if begun:
+            last = max(begun, key=lambda t: t.start_s)
+            nxt = next((o for o in ops if o.start_s >= last.start_s - 1e-9), None)
+            if nxt is not None and nxt.id not in frozen:
+                if failed & set(by_id[nxt.station].equipment):
+                    # carried to a station that failed: it must leave from there
+                    stranded[asm] = (tuple(last.to_cell), last.end_s, last.transporter)
+                else:
+                    frozen[nxt.id] = FrozenOperation(nxt.id, nxt.station, nxt.start_s, nxt.end_s)
+    moving = {m.station for m in schedule.equipment_moves if m.start_s < now_s}
+    used = {f.station for f in frozen.values()}
+    stations: dict[str, FrozenStation] = {}
+    for s in schedule.stations:
+        if s.id not in used and s.id not in moving:
+            continue
+        has_failed = bool(failed & set(s.equipment))
+        last_end = max((f.end_s for f in frozen.values() if f.station == s.id), default=s.ready_s)
+        dissolve: float | None = None
+        if s.dissolve_s < now_s:
+            dissolve = s.dissolve_s
+        elif has_failed:
+            dissolve = max(now_s, last_end, s.ready_s)
+        stations[s.id] = FrozenStation(
+            s.id,
+            s.station_type,
+            tuple(s.cell),
+            tuple(s.equipment),
+            s.setup_start_s,
+            s.ready_s,
+            dissolve,
+            accepts_new_work=not has_failed,
+        )
+    positions: dict[str, tuple] = {}
+    for u in case.equipment:
+        last: tuple | None = None
+        for s in stations.values():
+            later = s.dissolve_s is not None and (last is None or s.dissolve_s > last[1])
+            if u.id in s.equipment and later:
+                last = (s.cell, s.dissolve_s)
+        if last is not None:
+            positions[u.id] = last
+    for t in schedule.transports:
+        if t.start_s < now_s:
+            prev = positions.get(t.transporter)
+            if prev is None or t.end_s > prev[1]:
+                positions[t.transporter] = (tuple(t.to_cell), t.end_s)
+    history = Schedule(
+        case=schedule.case,
+        status="history",
+        makespan_s=None,
+        lower_bound_s=None,
+        gap=None,
+        solve_time_s=0.0,
+        solver={},
+        transports=[t for t in schedule.transports if t.start_s < now_s],
+        equipment_moves=[m for m in schedule.equipment_moves if m.station in stations],
+    )
+    state = PlanningState(now_s, frozen, stations, positions, failed, history)
+    state.stranded = stranded  # not a planner field: see `from_where_they_are`
+    return state
+
+
+def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:
+    """A sub-assembly carried to a station that then failed waits at that station's cell,
+    but the planner (which knows an assembly's place only from its frozen operations)
+    plans it from its last station: its first new transport starts where it really is."""
+    stranded = getattr(state, "stranded", {})
+    if not stranded:
+        return schedule
+    out = copy.deepcopy(schedule)
+    speed = {u.id: 1.0 for u in case.equipment}
+    types = {e.id: e.speed_m_s for e in case.equipment_types}
+    for u in case.equipment:
+        speed[u.id] = types.get(u.equipment_type) or 1.0
+    cell_of_station = {s.id: tuple(s.cell) for s in out.stations}
+    hist = {(t.assembly, t.start_s) for t in (state.history.transports or [])}
+    for asm, (cell, free_at, transporter) in stranded.items():
+        nxt = min(
+            (o for o in out.operations if o.assembly == asm and o.id not in state.operations),
+            key=lambda o: o.start_s,
+            default=None,
+        )
+        if nxt is None:
+            continue
+        target = cell_of_station[nxt.station]
+        tr = min(
+            (t for t in out.transports if t.assembly == asm and (asm, t.start_s) not in hist),
+            key=lambda t: t.start_s,
+            default=None,
+        )
+        if tr is not None and tr.end_s <= nxt.start_s + 1e-9:
+            if tuple(tr.to_cell) == cell:
+                out.transports.remove(tr)
+            else:
+                tr.from_cell = cell
+                dist = case.shop_floor.distance_m(cell, tuple(tr.to_cell))
+                tr.end_s = tr.start_s + dist / speed.get(tr.transporter, 1.0)
+        elif target != cell:
+            dist = case.shop_floor.distance_m(cell, target)
+            start = max(free_at, state.now_s)
+            out.transports.append(
+                PlannedTransport(
+                    asm,
+                    transporter,
+                    cell,
+                    target,
+                    start,
+                    start + dist / speed.get(transporter, 1.0),
+                )
+            )
+    return out
+
+
+def shifted(schedule: Schedule, state: PlanningState, charge_s: float) -> Schedule:
+    """`schedule` (planned from `state`) with everything it adds `charge_s` later."""
+    out = copy.deepcopy(schedule)
+    if charge_s <= 0:
+        return out
+    now = state.now_s
+    hist_moves = {(m.equipment, m.station) for m in (state.history.equipment_moves or [])}
+    hist_tr = {(t.assembly, t.transporter, t.start_s) for t in (state.history.transports or [])}
+    for o in out.operations:
+        if o.id not in state.operations:
+            o.start_s += charge_s
+            o.end_s += charge_s
+    for s in out.stations:
+        if s.id not in state.stations:
+            s.setup_start_s += charge_s
+            s.ready_s += charge_s
+        if s.dissolve_s >= now - 1e-9:
+            s.dissolve_s += charge_s
+    for m in out.equipment_moves:
+        if (m.equipment, m.station) not in hist_moves:
+            m.start_s += charge_s
+            m.end_s += charge_s
+    for t in out.transports:
+        if (t.assembly, t.transporter, t.start_s) not in hist_tr:
+            t.start_s += charge_s
+            t.end_s += charge_s
+    ends = [o.end_s for o in out.operations]
+    out.makespan_s = round(max(ends), 6) if ends else None
+    return out

@@ -1,0 +1,246 @@
+"""Disruptions (UC2): failure injection and the switch mechanism holon's strategies.
+
+The case is the execution tests' tiny one with one more rt1 and one more rt2 unit (so a
+reorganisation has equipment to plan with); rt1 has a spare (rt1_SPARE_1), rt2 has none.
+Every run checks: the executed record is valid by planning.md (spares allowed), every
+operation is executed exactly once, and every transition in the event log is allowed.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from lmas_kg import namespaces as ns
+from lmas_kg.disruption import FailureSpecError, inject_failure, parse_failure
+from lmas_kg.disruption.record import build_disruption_record
+from lmas_kg.holons import hms
+from lmas_kg.holons.sparql import render
+from lmas_kg.knowledge.loading import load_case
+from lmas_kg.planning.checker import check_schedule
+from lmas_kg.planning.plan_graph import store_schedule
+from lmas_kg.planning.schedule import Schedule
+from lmas_kg.simulation.engine import Execution
+from lmas_kg.simulation.run import run_schedule
+from lmas_kg.store import KnowledgeStore
+
+FIXTURES = Path(__file__).parent / "fixtures"
+SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
+OPTIONS = {"replan_limit_s": 2.0, "charge_s": 5.0, "threads": 1}
+
+
+@pytest.fixture(scope="module")
+def case_dir(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("disruption") / "tiny_plus"
+    shutil.copytree(FIXTURES / "execution_tiny", folder)
+    units = json.loads((folder / "assembly_equipment.json").read_text())
+    units += [
+        {"id": "rt1_3", "equipment_type": "rt1", "location": [0, 0]},
+        {"id": "rt2_2", "equipment_type": "rt2", "location": [0, 0]},
+    ]
+    (folder / "assembly_equipment.json").write_text(json.dumps(units))
+    return folder
+
+
+def run(case_dir: Path, *failures: str, **options):
+    store = KnowledgeStore()
+    case = load_case(store, case_dir)
+    record = run_schedule(
+        store,
+        case,
+        Schedule.read(SCHEDULE),
+        failures=[parse_failure(f) for f in failures],
+        disruption=OPTIONS | options,
+    )
+    return store, case, record
+
+
+def audit(store, case, record) -> None:
+    """The executed record is valid, no operation lost or doubled, the log is clean."""
+    assert check_schedule(case, record.executed, allow_spares=True) == []
+    ids = [o.id for o in record.executed.operations]
+    assert sorted(ids) == sorted(o.id for o in Schedule.read(SCHEDULE).operations)
+    assert record.executed_completion_s is not None
+    log = store.select(render("log_illegal_transitions")) + store.select(
+        render("log_broken_chains")
+    )
+    assert log == []
+    snap = hms.snapshot(store)
+    assert {v.state for v in snap.values() if v.kind == "OrderHolon"} == {"DONE"}
+
+
+def disruptions_in_graph(store) -> list[dict]:
+    rows = store.select(
+        "SELECT ?d ?strategy ?chosen ?t ?cause ?duration ?replacement WHERE { GRAPH "
+        f"<{ns.EXECUTION_GRAPH}> {{ ?d a hol:Disruption ; hol:strategy ?strategy ; "
+        "hol:chosenBy ?chosen ; hol:atTimeS ?t ; hol:cause ?cause . "
+        "OPTIONAL { ?d hol:handlingDurationS ?duration } "
+        "OPTIONAL { ?d hol:replacement ?replacement } } } ORDER BY ?t"
+    )
+    return [{k: (v.value if v is not None else None) for k, v in r.items()} for r in rows]
+
+
+def test_failure_specs():
+    s = parse_failure("rt1_2@AH-0-OP-A_1_9:LOCAL_FIX")
+    assert (s.unit, s.operation, s.at_s, s.strategy) == (
+        "rt1_2",
+        "AH-0-OP-A_1_9",
+        None,
+        "LOCAL_FIX",
+    )
+    s = parse_failure("rt1_2@t=13375.5:reorganization")
+    assert (s.at_s, s.strategy) == (13375.5, "REORGANIZATION")
+    assert parse_failure("rt1_2@now").strategy == "AUTO"
+    for bad in ("rt1_2", "@x:AUTO", "rt1_2@t=x", "rt1_2@X:SOMETHING"):
+        with pytest.raises(FailureSpecError):
+            parse_failure(bad)
+
+
+def test_local_fix_calls_the_spare_resets_up_and_slips_the_rest(case_dir):
+    store, case, rec = run(case_dir, "rt1_1@AH-0-OP-X_1:LOCAL_FIX")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["strategy"] == "LOCAL_FIX" and d["chosen_by"] == "operator"
+    assert d["replacement"] == "rt1_SPARE_1" and d["station"] == "SH_1"
+    assert d["at_s"] == 150.0  # at the end of the operation
+    assert d["handling_duration_s"] == pytest.approx(20.0 + 30.0)  # spare's trip + resetup
+    assert rec.executed_completion_s == pytest.approx(590.0 + 50.0)  # slipped by the repair
+    stations = {s.id: s for s in rec.executed.stations}
+    first, again = stations["SH_1"], stations["SH_1-R1"]
+    assert first.dissolve_s == 150.0 and "rt1_1" in first.equipment
+    assert again.equipment == ["rt1_SPARE_1", "rt2_1"] and again.setup_start_s == 170.0
+    assert again.extra["replaced"] == {
+        "unit": "rt1_1", "left_s": 150.0, "replacement": "rt1_SPARE_1", "arrived_s": 170.0
+    }  # fmt: skip
+    assert stations["SH_3"].equipment == ["rt1_SPARE_1"]  # it took the failed unit's place
+    snap = hms.snapshot(store)
+    assert snap[ns.instance_iri("holon", "AEH-rt1_1")].state == "FAILURE"
+    (g,) = disruptions_in_graph(store)
+    assert g["strategy"].endswith("LOCAL_FIX") and g["replacement"].endswith("rt1_SPARE_1")
+    assert float(g["duration"]) == pytest.approx(50.0)
+
+
+def test_reorganization_replans_from_the_state_without_the_failed_unit(case_dir):
+    store, case, rec = run(case_dir, "rt1_1@AH-0-OP-X_1:REORGANIZATION")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["strategy"] == "REORGANIZATION" and d["handling_duration_s"] == 5.0
+    assert d["charge_s"] == 5.0 and d["predicted"]["REORGANIZATION"] == rec.schedule.makespan_s
+    executed = {o.id: o for o in rec.executed.operations}
+    assert executed["AH-0-OP-X_1"].end_s == 150.0  # history kept
+    for o in rec.schedule.operations:  # the plan in force: nothing new before the charge
+        if o.id != "AH-0-OP-X_1":
+            assert o.start_s >= 155.0 - 1e-6
+    assert all("rt1_1" not in s.equipment for s in rec.schedule.stations if s.id != "SH_1")
+    assert rec.extra["superseded"][0]["makespan_s"] == 590.0
+    assert store.ask(
+        f"ASK {{ GRAPH <{ns.PLAN_GRAPH}> {{ ?new hol:supersedes ?old . ?old a hol:Schedule }} }}"
+    )
+    assert rec.executed_completion_s == pytest.approx(rec.schedule.makespan_s, abs=1e-6)
+
+
+def test_no_spare_falls_back_to_reorganization(case_dir):
+    store, case, rec = run(case_dir, "rt2_1@AH-0-OP-X_1:LOCAL_FIX")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["requested"] == "LOCAL_FIX" and d["strategy"] == "REORGANIZATION"
+    assert "LOCAL_FIX impossible" in d["fallback"]
+    (g,) = disruptions_in_graph(store)
+    assert "LOCAL_FIX impossible" in g["cause"]
+
+
+@pytest.mark.parametrize("at", [10.0, 30.0])  # moving to the station / during its setup
+def test_a_failure_while_the_station_forms_is_a_resetup(case_dir, at):
+    store, case, rec = run(case_dir, f"rt1_1@t={at}:LOCAL_FIX")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["while"] == "station forming" and d["at_s"] == at
+    sh1 = next(s for s in rec.executed.stations if s.id == "SH_1")
+    assert sh1.equipment == ["rt1_SPARE_1", "rt2_1"]
+    spare_in = max(m.end_s for m in rec.executed.equipment_moves if m.station == "SH_1")
+    assert sh1.setup_start_s == spare_in and sh1.ready_s == spare_in + 30.0
+    sh1 = ns.instance_iri("holon", "SH-SH_1")
+    events = store.select(
+        f"SELECT ?from ?to WHERE {{ GRAPH <{ns.EXECUTION_GRAPH}> {{ ?e hol:ofHolon <{sh1}> ; "
+        "hol:fromState ?from ; hol:toState ?to ; hol:sequenceNumber ?n } } ORDER BY ?n"
+    )
+    chain = [(r["from"].value.rsplit("_", 1)[-1], r["to"].value.rsplit("#", 1)[-1]) for r in events]
+    assert ("SETUP", "Station_FAILURE") in chain and ("FAILURE", "Station_IN_SETUP") in chain
+
+
+def test_auto_predicts_both_and_takes_the_earlier(case_dir):
+    store, case, rec = run(case_dir, "rt1_1@AH-0-OP-X_1:AUTO")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["chosen_by"] == "auto" and set(d["predicted"]) == {"LOCAL_FIX", "REORGANIZATION"}
+    p = d["predicted"]
+    assert d["strategy"] == min(p, key=lambda k: (p[k], k != "LOCAL_FIX"))
+    assert rec.executed_completion_s == pytest.approx(p[d["strategy"]], abs=0.01)
+    # the local fix predicted by a forward simulation is what a local fix gives, delayed by
+    # the decision (the re-plan budget charged to the clock)
+    _, _, lf = run(case_dir, "rt1_1@AH-0-OP-X_1:LOCAL_FIX")
+    assert lf.executed_completion_s <= p["LOCAL_FIX"] <= lf.executed_completion_s + 5.0 + 1e-6
+    rows = store.select(
+        f"SELECT ?s ?c WHERE {{ GRAPH <{ns.EXECUTION_GRAPH}> {{ ?d hol:hasPrediction ?p . "
+        "?p hol:forStrategy ?s ; hol:predictedCompletionS ?c } }"
+    )
+    assert {r["s"].value.rsplit("#", 1)[-1] for r in rows} == {"LOCAL_FIX", "REORGANIZATION"}
+    assert "auto:" in disruptions_in_graph(store)[0]["cause"]
+    # the event log with the disruption still conforms to the execution log's shape
+    pyshacl = pytest.importorskip("pyshacl")
+    import pyoxigraph as ox
+    import rdflib
+
+    data = rdflib.Graph()
+    for graph in (ns.EXECUTION_GRAPH, ns.ONTOLOGY_GRAPH):
+        data.parse(data=store.dump_graph(graph, ox.RdfFormat.N_TRIPLES), format="nt")
+    shapes = rdflib.Graph().parse(Path(__file__).parents[1] / "shapes" / "execution_log.ttl")
+    conforms, _, text = pyshacl.validate(data, shacl_graph=shapes, advanced=True)
+    assert conforms, text
+
+
+def test_two_failures_in_one_run(case_dir):
+    # a local fix of SH_1, then SH_2's unit fails; the spare is taken: no local fix possible
+    store, case, rec = run(case_dir, "rt1_1@AH-0-OP-X_1:LOCAL_FIX", "rt1_2@t=200:AUTO")
+    audit(store, case, rec)
+    first, second = rec.disruptions
+    assert first["strategy"] == "LOCAL_FIX" and first["replacement"] == "rt1_SPARE_1"
+    assert second["strategy"] == "REORGANIZATION" and second["predicted"]["LOCAL_FIX"] is None
+    assert len(disruptions_in_graph(store)) == 2
+    snap = hms.snapshot(store)
+    for unit in ("rt1_1", "rt1_2"):
+        assert snap[ns.instance_iri("holon", f"AEH-{unit}")].state == "FAILURE"
+
+
+def test_inject_failure_from_the_api_and_the_cli(case_dir, tmp_path):
+    store = KnowledgeStore()
+    case = load_case(store, case_dir)
+    schedule = Schedule.read(SCHEDULE)
+    store_schedule(store, schedule)
+    ex = Execution(store, case)
+    ex.run(until=100.0)
+    inject_failure(ex, "rt1_1", at=None, strategy="LOCAL_FIX", **OPTIONS)  # now: SA21 waits
+    ex.run()
+    rec = build_disruption_record(ex, ex.disruptions)
+    audit(store, case, rec)
+    assert rec.disruptions[0]["at_s"] == 150.0 and rec.disruptions[0]["injected_at_s"] == 100.0
+    # set time backwards replays the same decisions
+    done = rec.executed_completion_s
+    ex.set_time(120.0)
+    ex.run()
+    assert build_disruption_record(ex, ex.disruptions).executed_completion_s == done
+
+    from lmas_kg.simulation.cli import main
+
+    out = tmp_path / "out"
+    args = ["run", str(case_dir), "--schedule", str(SCHEDULE), "-o", str(out)]
+    args += ["--fail", "rt1_1@AH-0-OP-X_1:LOCAL_FIX", "--charge-s", "5", "--replan-limit", "2"]
+    assert main(args) == 0
+    record = json.loads((out / "execution.json").read_text())
+    (d,) = record["disruptions"]
+    assert {"unit", "station", "at_s", "strategy", "chosen_by", "predicted",
+            "handling_duration_s", "replacement"} <= set(d)  # fmt: skip
+    assert d["replacement"] == "rt1_SPARE_1"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -54,6 +55,7 @@ def run_case(case_id: str, time_limit: float, threads: int) -> dict:
         "bounds": search.get("bounds"),
         "notes": search.get("notes"),
         "valid": not violations,
+        "load_avg_1min": round(os.getloadavg()[0], 2),  # the machine is shared
         "violations": [str(v) for v in violations[:10]],
     }
 
@@ -98,6 +100,13 @@ def write(rows: list[dict], time_limit: float, threads: int) -> None:
             f"Median gap {100 * statistics.median(gaps):.2f} %, worst "
             f"{100 * max(gaps):.2f} % ({len(gaps)} cases); "
             f"first feasible at most {max(r['first_feasible_s'] or 0 for r in rows):.2f} s.",
+        ]
+    loads = [r["load_avg_1min"] for r in rows if r.get("load_avg_1min") is not None]
+    if loads:
+        lines += [
+            "",
+            f"Machine load (1-min average at the end of each case, 2 cores shared with other "
+            f"jobs): {min(loads):.1f}-{max(loads):.1f}.",
         ]
     (OUT / "planning.md").write_text("\n".join(lines) + "\n")
 

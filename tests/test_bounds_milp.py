@@ -7,10 +7,10 @@ pump P alone (4 operations) has the optimum 355 s.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from test_checker import small_case, small_case_files, valid_schedule
-
-from pathlib import Path
 
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.bounds import lower_bound, max_coexisting_stations

@@ -186,3 +186,46 @@ def test_the_search_does_not_mutate_its_case() -> None:
     before = copy.deepcopy(case.to_json_files())
     plan(case, time_limit_s=1)
     assert case.to_json_files() == before
+
+
+def test_small_cases_use_the_exact_model_and_prove_their_optimum() -> None:
+    # 8 operations, planned from scratch: every allowed cell, explicit unit and
+    # transporter routing; with all durations in whole ticks (0.1 s) its bound is a true
+    # bound (150.25 s is not, so it becomes 150.2 s here)
+    files = _files()
+    files["station_type.json"][0]["capabilities"][1]["processing_time_s"] = 150.2
+    case = Case.from_json_files(files, name="whole-ticks")
+    s = plan(case, time_limit_s=20, threads=2)  # proved in ~4 s on a loaded machine
+    _valid(case, s)
+    assert any("exact model" in n for n in s.extra["search"]["notes"])
+    assert s.status == "optimal"
+    assert s.lower_bound_s == pytest.approx(s.makespan_s)
+
+
+def test_a_non_whole_tick_duration_gives_no_exact_bound() -> None:
+    from lmas_kg.planning import cpsat
+
+    files = _files()
+    files["shop_floor.json"]["cell_size_m"] = 5.03  # trips of 10.06 s: not whole ticks
+    case = Case.from_json_files(files, name="odd")
+    inst = cpsat.Instance.build(PlanningProblem.from_case(case))
+    assert not cpsat.exact_in_ticks(inst)
+    s = plan(case, time_limit_s=5, threads=1)
+    _valid(case, s)
+    assert "exact-cpsat" not in s.extra["search"]["bounds"]
+
+
+def test_the_exact_list_scheduler_gives_valid_plans_on_a_generated_case() -> None:
+    import random
+
+    from lmas_kg.planning import cpsat
+
+    generate = pytest.importorskip("lmas_kg.generator.generate")
+    cases = pytest.importorskip("lmas_kg.generator.cases")
+    case = generate.generate(cases.benchmark_case("l7").params(), 0, name="l7")
+    inst = cpsat.Instance.build(PlanningProblem.from_case(case))
+    rng = random.Random(1)
+    for kw in ({}, {"noise": 0.3, "window": 5000}, {"noise": 0.6, "penalty": 1.0}):
+        sol = cpsat.greedy_exact(inst, rng, **kw)
+        assert sol is not None and sol.unit_seq is not None
+        _valid(case, cpsat.realise(inst, sol).schedule)

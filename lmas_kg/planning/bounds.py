@@ -52,7 +52,11 @@ class BoundReport:
 
 
 def lower_bound(
-    problem: PlanningProblem, *, use_lp: bool = True, time_limit_s: float = 20.0
+    problem: PlanningProblem,
+    *,
+    use_lp: bool = True,
+    time_limit_s: float = 20.0,
+    mip_time_s: float = 0.0,
 ) -> BoundReport:
     """The best lower bound on the makespan, and every part it is the maximum of."""
     b = _Bounds(problem)
@@ -64,6 +68,10 @@ def lower_bound(
     }
     if use_lp and b.open_ops:
         parts["assignment-lp"] = b.assignment_lp_bound(max(parts.values()), time_limit_s)
+        if mip_time_s > 0:
+            parts["assignment-mip"] = b.assignment_lp_bound(
+                max(parts.values()), min(time_limit_s, mip_time_s), integer_types=True
+            )
     return BoundReport(max(parts.values()), parts)
 
 
@@ -295,14 +303,22 @@ class _Bounds:
 
     # the assignment LP -------------------------------------------------------
 
-    def assignment_lp_bound(self, floor_s: float, time_limit_s: float) -> float:
-        """min C over fractional assignments (see the module docstring); >= floor_s."""
+    def assignment_lp_bound(
+        self, floor_s: float, time_limit_s: float, integer_types: bool = False
+    ) -> float:
+        """min C over fractional assignments (see the module docstring); >= floor_s.
+
+        With `integer_types` the station types used (`y`) are binary: a MIP whose dual
+        bound (not necessarily its optimum) is returned, valid whenever HiGHS stops."""
         p, ops = self.p, self.open_ops
         pairs = [(o.id, k, t) for o in ops for k, t in self.options(o)]
         m = pyo.ConcreteModel()
         m.makespan = pyo.Var(domain=pyo.NonNegativeReals)
         m.x = pyo.Var([(o, k) for o, k, _ in pairs], bounds=(0, 1))
-        m.y = pyo.Var(list(self.kinds), bounds=(0, 1))
+        if integer_types:
+            m.y = pyo.Var(list(self.kinds), domain=pyo.Binary)
+        else:
+            m.y = pyo.Var(list(self.kinds), bounds=(0, 1))
         m.c = pyo.ConstraintList()
         m.c.add(m.makespan >= floor_s)
         by_op: dict[str, list[tuple[str, float]]] = {}

@@ -23,6 +23,7 @@ from __future__ import annotations
 import itertools
 import math
 import random
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -180,7 +181,13 @@ class _GStation:
     units: list[str] = field(default_factory=list)
 
 
-def greedy(inst: Instance, rng: random.Random | None = None, noise: float = 0.0) -> Solution | None:
+def greedy(
+    inst: Instance,
+    rng: random.Random | None = None,
+    noise: float = 0.0,
+    window: int = 0,
+    penalty: float = 0.0,
+) -> Solution | None:
     """Giffler-Thompson list scheduling with most-work-remaining priority.
 
     Forms a station when no standing one of a capable type is better, taking units from
@@ -361,14 +368,14 @@ def greedy(inst: Instance, rng: random.Random | None = None, noise: float = 0.0)
                     continue
                 ready = f2 + inst.setup[kind_id]
                 est = max(rel, ready, arr)
-                key = (est + p, est)
+                key = (est + p + int(penalty * inst.setup[kind_id]), est)
                 if best is None or key < best[0]:
                     best = (key, ("new", kind_id, cell, f2, chosen, kills | extra, ts))
             if best is not None:
                 cands.append((best, op))
         if not cands:
             return None
-        t_star = min(b[0][0] for b, _ in cands)
+        t_star = min(b[0][0] for b, _ in cands) + window
         conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
         if noise and rng is not None:
             (best, op) = max(
@@ -418,6 +425,268 @@ def greedy(inst: Instance, rng: random.Random | None = None, noise: float = 0.0)
         d = g.dissolve if g.dissolve is not None else max(g.free_at, g.ready)
         out_st.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id, tuple(g.units)))
     sol = Solution(out_st, op_station, op_start, sequence, transport_start)
+    sol.finish(inst)
+    return sol
+
+
+def greedy_exact(
+    inst: Instance,
+    rng: random.Random | None = None,
+    noise: float = 0.0,
+    cells: list[Cell] | None = None,
+    window: int = 0,
+    penalty: float = 0.0,
+) -> Solution | None:
+    """The list scheduler of `greedy` with exact travel instead of the allowances.
+
+    Units and transporters are tracked with their positions: a new station's setup starts
+    when the n-th soonest unit of each needed type can be at the chosen cell, and a
+    transport when a transporter can reach the pick-up. The units and transporters it
+    picks are recorded in the solution (`unit_seq`, `transporter_of`), so `realise`
+    follows them and the schedule is valid as it stands (not a point of the allowance
+    model, so it is an incumbent, not a hint).
+    """
+    prob = inst.problem
+    state = prob.state
+    frozen = prob.frozen
+    cells = list(cells or inst.cluster)
+    stations: list[_GStation] = []
+    unit_type = {u.id: u.equipment_type for u in prob.units}
+    unit_speed = {u.id: u.speed_m_s for u in prob.units}
+    unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
+    unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
+    unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
+    unit_seq: dict[str, list[int]] = {u.id: [] for u in prob.units}
+    by_type: dict[str, list[str]] = {}
+    for u in prob.units:
+        by_type.setdefault(u.equipment_type, []).append(u.id)
+    trip_cache: dict[tuple[str, Cell, Cell], int] = {}
+
+    def trip(u: str, a: Cell, b: Cell) -> int:
+        k = (u, a, b)
+        if k not in trip_cache:
+            trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
+        return trip_cache[k]
+
+    sid_of: dict[str, int] = {}
+    for fs in state.stations.values():
+        idx = len(stations)
+        sid_of[fs.id] = idx
+        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
+        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
+        g = _GStation(
+            fs.station_type,
+            fs.cell,
+            ticks(fs.setup_start_s, up=False),
+            ticks(fs.ready_s),
+            free_at,
+            accepts=fs.accepts_new_work and fs.dissolve_s is None,
+            frozen_id=fs.id,
+            units=[u for u in fs.equipment if u in unit_type],
+        )
+        if fs.dissolve_s is not None:
+            g.dissolve = ticks(fs.dissolve_s)
+        elif not fs.accepts_new_work:
+            g.dissolve = free_at
+        stations.append(g)
+        for u in g.units:
+            unit_seq[u].append(idx)
+            unit_pos[u] = fs.cell
+            if g.dissolve is None:
+                unit_holder[u] = idx
+            else:
+                unit_avail[u] = max(unit_avail[u], g.dissolve)
+    # units: their latest frozen station decides where they are
+    cell_free = {c: 0 for c in cells}
+    for g in stations:
+        if g.dissolve is not None:
+            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
+    tr_pos = {t.id: t.cell for t in prob.transporters}
+    tr_speed = {t.id: t.speed_m_s for t in prob.transporters}
+    if state.history is not None:
+        for t in state.history.transports:
+            if t.transporter in tr_pos and ticks(t.end_s) >= tr_avail[t.transporter]:
+                tr_avail[t.transporter] = ticks(t.end_s)
+                tr_pos[t.transporter] = tuple(t.to_cell)
+
+    op_station: dict[str, int] = {}
+    op_start: dict[str, int] = {}
+    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
+    transport_start: dict[str, int] = {}
+    transporter_of: dict[str, str] = {}
+    asm_free: dict[str, int] = {}
+    asm_cell: dict[str, Cell | None] = {}
+    done: set[str] = set()
+    remaining: dict[str, int] = {}
+    for a in prob.assemblies:
+        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
+        for f in fr:
+            op_station[f.id] = sid_of[f.station]
+            op_start[f.id] = ticks(f.start_s, up=False)
+            sequence[a.id].append(f.id)
+            done.add(f.id)
+        asm_free[a.id] = max([inst.now, *(ticks(f.end_s) for f in fr)])
+        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
+        remaining[a.id] = sum(
+            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
+        )
+
+    def arrival(asm: str, cell: Cell) -> tuple[int, int | None, str | None]:
+        here = asm_cell[asm]
+        if here is None or here == cell:
+            return asm_free[asm], None, None
+        if not tr_avail:
+            return -1, None, None
+        best = None
+        for t in tr_avail:
+            ts = max(asm_free[asm], tr_avail[t] + prob.travel_ticks(tr_speed[t], tr_pos[t], here))
+            end = ts + prob.travel_ticks(tr_speed[t], here, cell)
+            if best is None or (end, ts, t) < best:
+                best = (end, ts, t)
+        return best
+
+    def formation(kind_id: str, c: Cell):
+        """Earliest setup start at cell c, with the units and the stations to dissolve."""
+        kind = prob.kind_by_id[kind_id]
+        chosen: list[str] = []
+        kills: set[int] = set()
+        f = inst.now
+        for e, n in kind.needs:
+            cands = []
+            for u in by_type.get(e, []):
+                h = unit_holder[u]
+                if h is None:
+                    free = unit_avail[u]
+                else:
+                    g = stations[h]
+                    if g.frozen_id is not None and not g.accepts:
+                        continue
+                    free = max(g.free_at, g.ready)
+                cands.append((free + trip(u, unit_pos[u], c), h is not None, u, h))
+            if len(cands) < n:
+                return None
+            cands.sort()
+            for arr, _, u, h in cands[:n]:
+                chosen.append(u)
+                if h is not None:
+                    kills.add(h)
+                f = max(f, arr)
+        return f, chosen, kills
+
+    def cell_time(c: Cell, f: int, kills: set[int], alive_cells: dict[Cell, int]) -> int | None:
+        if c in alive_cells and alive_cells[c] not in kills:
+            return None
+        t = max(f, cell_free.get(c, 0))
+        for i in kills:
+            if stations[i].cell == c:
+                t = max(t, max(stations[i].free_at, stations[i].ready))
+        return t
+
+    while True:
+        ready_ops: list[Operation] = []
+        for a in prob.assemblies:
+            for o in a.operations:
+                if o not in done and all(q in done for q in a.predecessors[o]):
+                    ready_ops.append(prob.operation_by_id[o])
+        if not ready_ops:
+            break
+        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
+        forms: dict[tuple[str, Cell], tuple | None] = {}
+        cands = []
+        for op in ready_ops:
+            best = None
+            here = asm_cell[op.assembly]
+            for kind_id, p in inst.p[op.id].items():
+                rel = inst.release[op.id]
+                for i, g in enumerate(stations):
+                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
+                        continue
+                    arr, ts, tr = arrival(op.assembly, g.cell)
+                    if arr < 0:
+                        continue
+                    est = max(rel, g.free_at, g.ready, arr)
+                    key = (est + p, est)
+                    if best is None or key < best[0]:
+                        best = (key, ("old", i, ts, tr))
+                for c in cells:
+                    if not tr_avail and here is not None and c != here:
+                        continue
+                    fk = (kind_id, c)
+                    if fk not in forms:
+                        forms[fk] = formation(kind_id, c)
+                    fm = forms[fk]
+                    if fm is None:
+                        continue
+                    f, chosen, kills = fm
+                    f2 = cell_time(c, f, kills, alive_cells)
+                    if f2 is None:
+                        continue
+                    arr, ts, tr = arrival(op.assembly, c)
+                    if arr < 0:
+                        continue
+                    est = max(rel, f2 + inst.setup[kind_id], arr)
+                    key = (est + p + int(penalty * inst.setup[kind_id]), est)
+                    if best is None or key < best[0]:
+                        best = (key, ("new", kind_id, c, f2, chosen, kills, ts, tr))
+            if best is not None:
+                cands.append((best, op))
+        if not cands:
+            return None
+        t_star = min(b[0][0] for b, _ in cands) + window
+        conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
+        if noise and rng is not None:
+            (best, op) = max(
+                conflict,
+                key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()),
+            )
+        else:
+            (best, op) = max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+        choice = best[1]
+        if choice[0] == "old":
+            i = choice[1]
+            g = stations[i]
+        else:
+            _, kind_id, cell, f2, chosen, kills, _, _ = choice
+            for k in kills:
+                gk = stations[k]
+                gk.dissolve = max(gk.free_at, gk.ready)
+                cell_free[gk.cell] = max(cell_free.get(gk.cell, 0), gk.dissolve)
+                for u in gk.units:
+                    unit_holder[u] = None
+                    unit_avail[u] = gk.dissolve
+            g = _GStation(kind_id, cell, f2, f2 + inst.setup[kind_id], f2 + inst.setup[kind_id])
+            g.units = list(chosen)
+            stations.append(g)
+            i = len(stations) - 1
+            for u in chosen:
+                unit_holder[u] = i
+                unit_pos[u] = cell
+                unit_seq[u].append(i)
+        arr, ts, tr = arrival(op.assembly, g.cell)
+        est = max(inst.release[op.id], g.free_at, g.ready, arr)
+        if ts is not None:
+            here = asm_cell[op.assembly]
+            tr_avail[tr] = ts + prob.travel_ticks(tr_speed[tr], here, g.cell)
+            tr_pos[tr] = g.cell
+            transport_start[op.id] = ts
+            transporter_of[op.id] = tr
+        kind_p = inst.p[op.id][g.kind]
+        op_station[op.id] = i
+        op_start[op.id] = est
+        g.free_at = est + kind_p
+        asm_free[op.assembly] = est + kind_p
+        asm_cell[op.assembly] = g.cell
+        sequence[op.assembly].append(op.id)
+        remaining[op.assembly] -= min(inst.p[op.id].values())
+        done.add(op.id)
+    out_st = []
+    for g in stations:
+        d = g.dissolve if g.dissolve is not None else max(g.free_at, g.ready)
+        out_st.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id, tuple(g.units)))
+    sol = Solution(out_st, op_station, op_start, sequence, transport_start)
+    sol.unit_seq = unit_seq
+    sol.transporter_of = transporter_of
     sol.finish(inst)
     return sol
 
@@ -525,9 +794,12 @@ class _Callback(cp_model.CpSolverSolutionCallback):
         self.tracker = tracker
         self.times: list[tuple[float, int]] = []
         self.offset_s = offset_s
+        self.last_improvement: float | None = None
 
     def on_solution_callback(self) -> None:
         obj = int(self.ObjectiveValue())
+        if not self.times or obj < self.times[-1][1]:
+            self.last_improvement = time.monotonic()
         self.times.append((self.WallTime(), obj))
         if self.tracker is not None:
             self.tracker.solution(seconds(obj))
@@ -892,7 +1164,6 @@ class PlanningModel:
             m.Add(self.makespan >= self.end[o.id])
         m.Minimize(self.makespan)
 
-
     # ..................................................................... exact routing
     def _travel_table(self, speed_m_s: float) -> list[int]:
         prob = self.inst.problem
@@ -992,12 +1263,8 @@ class PlanningModel:
         for y1, y2 in itertools.combinations(ys, 2):
             ts1, te1, _, pr1, pc1 = self.tinfo[y1]
             ts2, te2, _, pr2, pc2 = self.tinfo[y2]
-            e12 = self._timed(
-                self._distance(self.op_row[y1], self.op_col[y1], pr2, pc2), table
-            )
-            e21 = self._timed(
-                self._distance(self.op_row[y2], self.op_col[y2], pr1, pc1), table
-            )
+            e12 = self._timed(self._distance(self.op_row[y1], self.op_col[y1], pr2, pc2), table)
+            e21 = self._timed(self._distance(self.op_row[y2], self.op_col[y2], pr1, pc1), table)
             first = m.NewBoolVar("")
             for t in trs:
                 l1, l2 = self.tr_lit[(y1, t.id)], self.tr_lit[(y2, t.id)]
@@ -1081,6 +1348,7 @@ class PlanningModel:
         log: bool = False,
         seed: int = 0,
         params: dict | None = None,
+        stall_s: float | None = None,
     ) -> CpResult:
         solver = cp_model.CpSolver()
         solver.parameters.max_time_in_seconds = max(0.1, time_limit_s)
@@ -1096,7 +1364,25 @@ class PlanningModel:
             solver.best_bound_callback = lambda b: tracker.bound(seconds(math.ceil(b)))
         cb = _Callback(tracker)
         t0 = time.monotonic()
+        watch = None
+        if stall_s is not None:
+            # stop when no better solution came for `stall_s` seconds
+            done = threading.Event()
+
+            def watchdog() -> None:
+                while not done.wait(0.25):
+                    last = cb.last_improvement
+                    idle = time.monotonic() - (last or t0)
+                    if idle > (stall_s if last is not None else 2 * stall_s):
+                        solver.StopSearch()
+                        return
+
+            watch = threading.Thread(target=watchdog, daemon=True)
+            watch.start()
         status = solver.Solve(self.m, cb)
+        if watch is not None:
+            done.set()
+            watch.join()
         wall = time.monotonic() - t0
         name = solver.StatusName(status)
         if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
@@ -1426,23 +1712,26 @@ def search(
     tracker: ProgressTracker | None = None,
     seed: int = 0,
     log: bool = False,
-    tighten_share: float = 0.3,
+    tighten_share: float = 0.35,
+    grasp_share: float = 0.25,
     mode: str = "mono",
     after_first=None,
     candidates: int | None = None,
 ) -> SearchResult:
-    """Greedy hint, CP-SAT over the slot pool (LNS or monolithic), exact-travel tightening."""
+    """Greedy (first plan), randomised greedy restarts, CP-SAT over the slot pool (LNS or
+    monolithic), exact-travel tightening of the best plan."""
     tracker = tracker or ProgressTracker()
     t0 = time.monotonic()
     notes: list[str] = []
     inst = Instance.build(problem)
     tracker.set_phase("greedy")
-    hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.04 * time_limit_s + 0.2))
+    hint = greedy(inst)
+    if hint is None:
+        hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.04 * time_limit_s + 0.2))
     if hint is None:
         return SearchResult(None, None, 0, "infeasible", None, None, ["greedy found no plan"])
-    best = hint
     real0 = realise(inst, hint)
-    best_sched = real0.schedule
+    best, best_sched = hint, real0.schedule
     tracker.solution(best_sched.makespan_s, "greedy")
     notes.append(f"greedy makespan {best_sched.makespan_s:.1f} s")
     if after_first is not None:
@@ -1451,6 +1740,20 @@ def search(
         return exact_search(
             inst, hint, real0, t0 + time_limit_s, threads, tracker, seed, notes, log=log
         )
+    # randomised restarts of both list schedulers (allowance: the CP hint; exact: plans)
+    tracker.set_phase("restarts")
+    rng = random.Random(seed)
+    # at least a tenth of the time even when the bounds took a while
+    grasp_end = min(
+        t0 + 0.5 * time_limit_s,
+        max(t0 + time_limit_s * grasp_share, time.monotonic() + 0.1 * time_limit_s),
+    )
+    hint, pool, runs = grasp(inst, hint, rng, grasp_end, tracker)
+    for sol in pool:
+        sched = realise(inst, sol).schedule
+        if sched.makespan_s < best_sched.makespan_s - 1e-9:
+            best, best_sched = sol, sched
+    notes.append(f"restarts: {runs} runs, best {best_sched.makespan_s:.1f} s")
     open_ops = problem.open_operations
     avg_options = sum(len(inst.p[o.id]) for o in open_ops) / max(1, len(open_ops))
     if candidates is None:
@@ -1470,19 +1773,41 @@ def search(
     else:
         if mapping is not None:
             model.add_hint(hint, mapping)
-        res = model.solve(deadline - time.monotonic(), threads, tracker, log=log, seed=seed)
+        res = model.solve(
+            deadline - time.monotonic(),
+            threads,
+            tracker,
+            log=log,
+            seed=seed,
+            stall_s=max(4.0, STALL_SHARE * time_limit_s),
+        )
         notes.append(f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
         sol = res.solution
         optimal = res.status == "OPTIMAL"
+        if not optimal and time.monotonic() < deadline - 0.5:
+            # the CP search stalled: spend the rest of its share on more restarts
+            _, more, runs2 = grasp(inst, hint, rng, deadline, tracker)
+            ex = [_better(inst, _at(pool, 1), _at(more, 1))]
+            pool = [_better(inst, pool[0], more[0]), *[x for x in ex if x is not None]]
+            notes.append(f"cp-sat stalled; {runs2} more restarts")
+            for cand in pool:
+                sched = realise(inst, cand).schedule
+                if sched.makespan_s < best_sched.makespan_s - 1e-9:
+                    best, best_sched = cand, sched
     if sol is not None:
         r = realise(inst, sol)
         if r.schedule.makespan_s <= best_sched.makespan_s + 1e-9:
             best, best_sched = sol, r.schedule
-    # exact travel: fix unit sequences and cells, re-optimise timing and assignment
-    remaining = time_limit_s - (time.monotonic() - t0)
-    if remaining > 0.3:
-        tracker.set_phase("exact-travel")
-        better = tighten(inst, best, remaining, threads, tracker, seed)
+    # exact travel: fix unit sequences and cells, re-optimise timing and assignment, for
+    # the CP plan (the most slack in its allowances) and the best exact-greedy plan
+    tracker.set_phase("exact-travel")
+    todo = [sol if sol is not None else hint] + [x for x in pool[1:] if x is not None]
+    for n, cand in enumerate(todo):
+        remaining = time_limit_s - (time.monotonic() - t0)
+        share = remaining * (0.6 if n == 0 and len(todo) > 1 else 1.0)
+        if share < 0.3:
+            break
+        better = tighten(inst, cand, share, threads, tracker, seed)
         if better is not None:
             sol2, sched2 = better
             if sched2.makespan_s < best_sched.makespan_s - 1e-9:
@@ -1490,6 +1815,7 @@ def search(
                     f"exact travel: {best_sched.makespan_s:.1f} -> {sched2.makespan_s:.1f} s"
                 )
                 best, best_sched = sol2, sched2
+    tracker.solution(best_sched.makespan_s)
     return SearchResult(
         best,
         best_sched,
@@ -1501,16 +1827,73 @@ def search(
     )
 
 
+def grasp(
+    inst: Instance,
+    hint: Solution,
+    rng: random.Random,
+    deadline: float,
+    tracker: ProgressTracker | None = None,
+) -> tuple[Solution, list[Solution], int]:
+    """Randomised restarts of the list schedulers until `deadline`.
+
+    Each run draws a priority noise, a conflict window (how much later than the earliest
+    finish an operation may still be preferred for its assembly's remaining work) and a
+    formation penalty. Returns the best allowance plan (the CP hint: a point of the
+    allowance model), the best plans of both schedulers, and the number of runs.
+    """
+    p_min = [min(v.values()) for v in inst.p.values() if v]
+    avg = sum(p_min) / max(1, len(p_min))
+    best_allow, best_exact = hint, None
+    runs = 0
+    while time.monotonic() < deadline:
+        runs += 1
+        kw = {
+            "noise": rng.choice((0.1, 0.3, 0.6)),
+            "window": int(rng.choice((0.0, 0.0, 0.5, 1.0, 2.0)) * avg),
+            "penalty": rng.choice((0.0, 0.0, 0.5, 1.0)),
+        }
+        if runs % 3 == 0:
+            s = greedy_exact(inst, rng, **kw)
+            if s is not None and (best_exact is None or s.makespan < best_exact.makespan):
+                best_exact = s
+                if tracker is not None:
+                    tracker.solution(seconds(s.makespan))
+        else:
+            s = greedy(inst, rng, **kw)
+            if s is not None and s.makespan < best_allow.makespan:
+                best_allow = s
+                if tracker is not None:
+                    tracker.solution(seconds(s.makespan))
+    pool = [best_allow] + ([best_exact] if best_exact is not None else [])
+    return best_allow, pool, runs
+
+
+STALL_SHARE = 0.12  # the CP phase stops after this share of the limit without progress
+
+
+def _at(xs: list, i: int):
+    return xs[i] if i < len(xs) else None
+
+
+def _better(inst: Instance, a: Solution | None, b: Solution | None) -> Solution | None:
+    if a is None or b is None:
+        return a or b
+    return a if a.makespan <= b.makespan else b
+
+
 CANDIDATES = 3  # station types per operation in the CP model of flexible cases...
 CANDIDATES_ABOVE = 8.0  # ...when operations have more options than this on average
-EXACT_MAX_OPS = 16  # the exact model (all cells, explicit routing) up to this size
+EXACT_MAX_OPS = 10  # the exact model (all cells, explicit routing) up to this size...
+EXACT_MAX_SLOTS = 32  # ...and this many slots (one per operation and capable type)
 
 
 def is_small(problem: PlanningProblem) -> bool:
     """Small enough for the exact model: few operations, planned from scratch."""
     st = problem.state
+    slots = sum(len(problem.options(o)) for o in problem.open_operations)
     return (
         0 < len(problem.open_operations) <= EXACT_MAX_OPS
+        and slots <= EXACT_MAX_SLOTS
         and not st.operations
         and not st.stations
         and bool(problem.allowed_cells)
@@ -1563,15 +1946,15 @@ def exact_search(
 ) -> SearchResult:
     """Small problems: the exact model (every allowed cell, one slot per operation a type
     can do, explicit unit and transporter routing), warm-started from the greedy."""
+    best, best_sched = hint, real0.schedule
     slots = exact_slot_pool(inst)
-    mapping = map_hint(inst, slots, hint)
-    model = PlanningModel(inst, slots, horizon=hint.makespan, exact=True)
+    mapping = map_hint(inst, slots, best)
+    model = PlanningModel(inst, slots, horizon=best.makespan, exact=True)
     if mapping is not None:
-        model.add_hint(hint, mapping, real0.unit_sequences, real0.transporter_of)
+        model.add_hint(best, mapping, real0.unit_sequences, real0.transporter_of)
     tracker.set_phase("exact")
     res = model.solve(max(0.2, deadline - time.monotonic()), threads, tracker, log=log, seed=seed)
     notes.append(f"exact model {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
-    best, best_sched = hint, real0.schedule
     if res.solution is not None:
         sched = realise(inst, res.solution).schedule
         if sched.makespan_s <= best_sched.makespan_s + 1e-9:

@@ -1,8 +1,11 @@
 """Errors as problem details (RFC 9457), every violation listed (file, location, rule,
-message), and the request size limit."""
+message); the request size limit and the JSON body guard (UTF-8, nesting depth, no
+NaN/Infinity) in front of the app."""
 
 from __future__ import annotations
 
+import json
+import re
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -29,6 +32,8 @@ _TITLES = {
     413: "Request too large",
     415: "Unsupported media type",
     422: "The input was rejected",
+    500: "Internal error",
+    502: "Bad gateway",
     503: "Service unavailable",
 }
 
@@ -106,12 +111,38 @@ def _protocol_error(request: Request, exc: ProtocolError) -> JSONResponse:
                    headers=exc.headers)  # fmt: skip
 
 
+_HTTP_METHODS = {"get", "put", "post", "delete", "options", "head", "patch", "trace"}
+
+
+def _allowed_methods(request: Request) -> str:
+    """Every method the API documents for the request's path (the router's own 405 names
+    only those of the first route whose path matched)."""
+    table = getattr(request.app.state, "allow_table", None)
+    if table is None:
+        table = []
+        for path, operations in request.app.openapi().get("paths", {}).items():
+            pattern = re.sub(r"\\\{[^}]*\\\}", "[^/]+", re.escape(path))
+            methods = {m.upper() for m in operations if m in _HTTP_METHODS}
+            table.append((re.compile(f"^{pattern}$"), methods))
+        request.app.state.allow_table = table
+    path = request.scope.get("path", "")
+    return ", ".join(sorted(set().union(*(m for r, m in table if r.match(path)))))
+
+
 def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
     rule = {401: "unauthorised", 404: "not-found", 405: "method-not-allowed"}.get(
         exc.status_code, "http-error"
     )
+    headers = dict(getattr(exc, "headers", None) or {})
+    violations = None
+    if exc.status_code == 405:
+        headers["Allow"] = _allowed_methods(request) or headers.get("Allow", "")
+    if exc.status_code == 400 and "parsing the body" in str(exc.detail):
+        rule = "body-unreadable"
+        message = "The body could not be read as the content type it names."
+        violations = [{"file": "request body", "location": "/", "rule": rule, "message": message}]
     return problem(exc.status_code, rule, str(exc.detail), instance=request.url.path,
-                   headers=getattr(exc, "headers", None))  # fmt: skip
+                   headers=headers or None, violations=violations)  # fmt: skip
 
 
 def install(app: FastAPI) -> None:
@@ -178,3 +209,98 @@ class BodySizeLimit:
 
 class _TooLarge(Exception):
     pass
+
+
+# -- the JSON body guard ---------------------------------------------------------------------
+
+_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')
+_NOT_A_NUMBER = re.compile(r"(?<![\w.])(?:NaN|-?Infinity)(?![\w.])")
+_EMPTY_PAIR = re.compile(rb"\[\]|\{\}")
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+
+
+def json_body_violations(body: bytes, max_depth: int) -> list[dict[str, str]]:
+    """What makes a JSON request body unacceptable before it is even parsed: not UTF-8,
+    nested deeper than `max_depth` (a parser's or a serialiser's recursion would blow up on
+    it, now or when the stored content is read back), or NaN/Infinity, which are not JSON.
+    Syntax errors are left to the parser, which says where they are."""
+
+    def violation(rule: str, message: str) -> list[dict[str, str]]:
+        return [{"file": "request body", "location": "/", "rule": rule, "message": message}]
+
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return violation("utf-8", f"The body is not UTF-8 (byte {exc.start} is not).")
+    bare = _STRING.sub('""', text)  # strings can hold anything
+    if _NOT_A_NUMBER.search(bare):
+        return violation("json-number", "NaN and Infinity are not JSON numbers.")
+    if bare.count("[") + bare.count("{") <= max_depth:
+        return []
+    brackets = bare.encode("utf-8").translate(None, _NOT_BRACKETS)
+    for _ in range(max_depth):  # each round empties the innermost level of every nest
+        brackets = _EMPTY_PAIR.sub(b"", brackets)
+        if not brackets:
+            return []
+    try:  # something is left: too deep, or not JSON at all (then the parser says where)
+        json.loads(text)
+    except RecursionError:
+        pass
+    except ValueError:
+        return []
+    return violation("json-depth", f"The body nests deeper than {max_depth} levels.")
+
+
+class JsonBodyGuard:
+    """Check a JSON request body (`json_body_violations`) before the app parses it: 422
+    with the violation, nothing read further. The body is replayed to the app unchanged."""
+
+    def __init__(self, app: ASGIApp, max_depth: int = 64) -> None:
+        self.app = app
+        self.max_depth = max_depth
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+            await self.app(scope, receive, send)
+            return
+        content_type = b""
+        for name, value in scope.get("headers", ()):
+            if name == b"content-type":
+                content_type = value.split(b";", 1)[0].strip().lower()
+        if not (content_type == b"application/json" or content_type.endswith(b"+json")):
+            await self.app(scope, receive, send)
+            return
+        chunks: list[bytes] = []
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                await self.app(scope, _replay([message], receive), send)
+                return
+            chunks.append(message.get("body", b""))
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        violations = json_body_violations(body, self.max_depth) if body else []
+        if violations:
+            response = problem(
+                422,
+                "invalid-request",
+                "The request body is not acceptable JSON; nothing was stored.",
+                violations=violations,
+                instance=scope.get("path"),
+            )
+            await response(scope, receive, send)
+            return
+        replayed = {"type": "http.request", "body": body, "more_body": False}
+        await self.app(scope, _replay([replayed], receive), send)
+
+
+def _replay(messages: list[Message], receive: Receive) -> Receive:
+    pending = list(messages)
+
+    async def replay() -> Message:
+        if pending:
+            return pending.pop(0)
+        return await receive()
+
+    return replay

@@ -6,6 +6,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
+from anyio import to_thread
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
@@ -57,6 +58,9 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         own = service is None
+        # routes are plain functions run in a thread pool; a burst of order submissions
+        # waiting for their turn must not take every thread from the reads
+        to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
         svc = service or Service.open(settings.store_path, service_config(settings))
         app.state.service = svc
         svc.start()
@@ -80,12 +84,13 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
                    sparql, ontology, ui):  # fmt: skip
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    if settings.cors_origins:
+    app.add_middleware(errors.JsonBodyGuard, max_depth=settings.max_json_depth)
+    app.add_middleware(errors.BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.cors_origins:  # outermost: a refused request's problem carries it too
         app.add_middleware(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
             allow_methods=["GET", "POST", "PUT"],
             allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "Accept"],
         )
-    app.add_middleware(errors.BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app

@@ -31,10 +31,15 @@ class Problem(BaseModel):
     violations: list[ViolationOut] = []
 
 
-PROBLEMS: dict[int | str, dict[str, Any]] = {
-    code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (401, 404, 409, 413, 422)
-}
+def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` for problem-details answers with these status codes."""
+    return {code: {"model": Problem, "content": {"application/problem+json": {}}} for code in codes}
+
+
+#: what any resource may answer besides success: a body it cannot read (400), a missing
+#: token (401), an unknown id (404), a conflicting state (409), a too-large body (413), an
+#: invalid input (422)
+PROBLEMS = problems(400, 401, 404, 409, 413, 422)
 
 # -- knowledge --------------------------------------------------------------------------
 
@@ -74,6 +79,8 @@ class ExampleList(BaseModel):
 
 
 class GenerateRequest(BaseModel):
+    model_config = ConfigDict(strict=True)
+
     case: str = Field(description="a benchmark case id of thesis tables 13/14, e.g. l1 or h3")
     seed: int = Field(0, ge=0)
 
@@ -194,9 +201,13 @@ class Snapshot(BaseModel):
 
 
 class SimulationStart(BaseModel):
+    model_config = ConfigDict(strict=True, allow_inf_nan=False)
+
     speed: float | None = Field(None, gt=0, description="simulated s per wall s")
     paced: bool = Field(True, description="false: run as fast as possible")
 
 
 class SimulationTime(BaseModel):
+    model_config = ConfigDict(strict=True, allow_inf_nan=False)
+
     time_s: float = Field(ge=0)

@@ -1,8 +1,8 @@
 """The server's settings: defaults, then `LMAS_*` environment variables, then CLI flags.
 
 Locked down by default: loopback only, SPARQL read-only (no UPDATE, LOAD or SERVICE), CORS
-off, a request size limit. Setting a token makes every mutating call require
-`Authorization: Bearer <token>`.
+off, a request size limit and a JSON nesting limit. Setting a token makes every mutating
+call require `Authorization: Bearer <token>`.
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ class Settings:
     sparql_max_concurrent: int = 4
     sparql_isolation: str = "fork"  # fork: a killable process per query; thread: no hard timeout
     max_body_bytes: int = 8 * 1024 * 1024
+    max_json_depth: int = 64  # deeper JSON bodies are refused (422) before they are parsed
+    worker_threads: int = 128  # threads for the (blocking) route functions
     plan_time_limit_s: float = 30.0
     plan_threads: int = 2
     simulation_speed: float = 60.0

@@ -146,8 +146,9 @@ def _record_update(subject: str, record: dict[str, Any], kind: str) -> str:
 
 
 class _AlsoWriting:
-    """The store, with one more update appended to the next update request, so that both
-    are applied in one transaction (the accepted orders and their job record)."""
+    """The store, with one more update appended to the next write request, so that both
+    are applied in one transaction (the accepted orders and their job record; a new case,
+    and the end of the old one's plan and execution)."""
 
     def __init__(self, store: KnowledgeStore, extra: str) -> None:
         self._target = store
@@ -162,6 +163,12 @@ class _AlsoWriting:
             sparql = f"{sparql} ;\n{self._extra}"
             self.written = True
         self._target.update(sparql)
+
+    def replace_graph(self, graph: str, triples: Any) -> None:
+        body = " .\n".join(f"{t.subject} {t.predicate} {t.object}" for t in triples)
+        self.update(
+            f"DROP SILENT GRAPH <{graph}> ;\nINSERT DATA {{ GRAPH <{graph}> {{ {body} }} }}"
+        )
 
 
 # -- the simulation ---------------------------------------------------------------------
@@ -386,7 +393,7 @@ class Service:
                 Violation(name, "/", "known-file", f"{name!r} is not one of the seven files.")
                 for name in unknown
             )
-        return self._replace_case(lambda: loading.load_case(self.store, dict(files)))
+        return self._replace_case(lambda store: loading.load_case(store, dict(files)))
 
     def examples(self) -> list[str]:
         """The names of the shipped example cases."""
@@ -401,7 +408,7 @@ class Service:
         if name not in self.examples():
             raise NotFound("example", f"There is no example case {name!r}.")
         return self._replace_case(
-            lambda: loading.load_case(self.store, self.config.examples_dir / name)
+            lambda store: loading.load_case(store, self.config.examples_dir / name)
         )
 
     @staticmethod
@@ -422,17 +429,37 @@ class Service:
             raise InvalidInput(
                 [Violation("generator", "/case", "benchmark-case", str(exc))]
             ) from None
-        return self._replace_case(lambda: loading.load_case(self.store, case))
+        return self._replace_case(lambda store: loading.load_case(store, case))
 
-    def _replace_case(self, load: Callable[[], Case]) -> dict[str, Any]:
-        from lmas_kg.planning.plan_graph import read_schedule
-
+    def _replace_case(self, load: Callable[[KnowledgeStore], Case]) -> dict[str, Any]:
+        """Make the case `load` validates and stores the system knowledge. The old case's
+        plan and execution go in the same transaction as the new case comes (a crash
+        leaves one case or the other, never a new case with an old plan); an input that
+        is rejected changes nothing, not even a running simulation."""
+        sim = self.simulation
+        ends = (
+            f"DROP SILENT GRAPH <{ns.PLAN_GRAPH}> ;\nDROP SILENT GRAPH <{ns.EXECUTION_GRAPH}> ;\n"
+            + _record_update(
+                ns.instance_iri("simulation", "current"),
+                {"state": "idle", "speed": None, "time_s": 0.0, "active": False},
+                "SimulationControl",
+            )
+        )
         with self._orders_lock:
-            self.simulation.reset()
-            case = load()
+            was_running = sim.state == "running"
+            sim._halt()  # held still while the input is checked
+            proxy = _AlsoWriting(self.store, ends)
+            try:
+                case = load(proxy)  # type: ignore[arg-type]
+            except BaseException:
+                if was_running:
+                    with sim.lock:
+                        sim._launch()  # carry on as if nothing was asked
+                raise
+            if not proxy.written:
+                self.store.update(ends)
             self._generation += 1
-            if read_schedule(self.store) is not None:
-                self.store.clear_graph(ns.PLAN_GRAPH)
+            sim.reset()
             return knowledge_summary(case)
 
     def get_knowledge(self) -> dict[str, Any]:
@@ -558,33 +585,61 @@ class Service:
             job_id = self._queue.get()
             if job_id is None:
                 return
-            job = self._jobs.get(job_id)
-            if job is None or job.status not in ("queued", "running"):
+            # every job queued meanwhile is planned by the same run: a plan covers all the
+            # orders the graph holds, so a burst of N orders is planned once, not N times
+            batch, stopping = [job_id], False
+            while True:
+                try:
+                    more = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if more is None:
+                    stopping = True  # closing: what is still queued is planned after a restart
+                    break
+                batch.append(more)
+            if stopping:
+                return
+            jobs = [self._jobs.get(i) for i in dict.fromkeys(batch)]
+            jobs = [j for j in jobs if j is not None and j.status in ("queued", "running")]
+            if not jobs:
                 continue
             try:
-                self._plan_job(job)
+                self._plan_jobs(jobs)
             except Exception as exc:  # the worker must survive a failing plan
-                log.exception("planning job %s failed", job.id)
-                job.status, job.error, job.finished_at = "failed", str(exc), _now()
+                log.exception("planning jobs %s failed", ", ".join(j.id for j in jobs))
+                for job in jobs:
+                    job.status, job.error, job.finished_at = "failed", str(exc), _now()
                 with contextlib.suppress(Exception):
-                    self._save_job(job)
+                    self._save_jobs(jobs)
 
-    def _plan_job(self, job: Job) -> None:
+    def _save_jobs(self, jobs: list[Job]) -> None:
+        """The records of `jobs`, in one transaction."""
+        self.store.update(
+            " ;\n".join(_record_update(j.iri, j.to_json(), "PlanningJob") for j in jobs)
+        )
+
+    def _plan_jobs(self, jobs: list[Job]) -> None:
         from lmas_kg.planning.plan_graph import store_schedule
         from lmas_kg.planning.scheduler import plan
 
         generation = self._generation
-        job.status, job.started_at = "running", _now()
-        self._save_job(job)
+        started = _now()
+        for job in jobs:
+            job.status, job.started_at = "running", started
+            if job is not jobs[0]:
+                job.notes.append(f"planned together with job {jobs[0].id}")
+        self._save_jobs(jobs)
         case = loading.read_case(self.store)
         limit = min(case.orders.optimization.time_limit_s, self.config.plan_time_limit_s)
 
         def progress(p: Progress) -> None:
-            job.progress = _progress_json(p)
+            now = _progress_json(p)
+            for job in jobs:
+                job.progress = now
 
         schedule = plan(case, time_limit_s=limit, threads=self.config.plan_threads,
                         progress=progress)  # fmt: skip
-        job.result = {
+        result = {
             "status": schedule.status,
             "makespan_s": schedule.makespan_s,
             "lower_bound_s": schedule.lower_bound_s,
@@ -592,19 +647,23 @@ class Service:
             "solve_time_s": schedule.solve_time_s,
             "reasons": schedule.extra.get("reasons"),
         }
-        job.finished_at = _now()
+        finished = _now()
         if generation != self._generation:
-            job.status = "superseded"
-            job.notes.append("a new case was loaded while planning; the plan was not stored")
+            status, error = "superseded", None
+            note = "a new case was loaded while planning; the plan was not stored"
         elif schedule.operations:
             with self._orders_lock:
                 self.simulation.reset()
                 store_schedule(self.store, schedule)  # R44: the plan in force for all holons
-            job.status = "done"
+            status, error, note = "done", None, None
         else:
-            job.status = "failed"
-            job.error = f"no schedule: {schedule.status}"
-        self._save_job(job)
+            status, error, note = "failed", f"no schedule: {schedule.status}", None
+        for job in jobs:
+            job.result, job.finished_at = dict(result), finished
+            job.status, job.error = status, error
+            if note:
+                job.notes.append(note)
+        self._save_jobs(jobs)
 
     # -- schedule (R46) ---------------------------------------------------------------------
 
@@ -743,18 +802,28 @@ class Service:
                                          "SimulationControl"))  # fmt: skip
 
     def _resume_simulation(self) -> None:
+        """Replay the execution a previous process left (deterministic) up to its last
+        committed time, and carry on as it was (running at its speed, paused, finished).
+
+        The replay rewrites the execution graph from the start, so the time it replays to
+        is recorded first: a crash during the replay leaves a shorter graph, and the next
+        start still replays up to the original time."""
         record = self._read_record(ns.instance_iri("simulation", "current"))
         if not record or not record.get("active"):
             return
         last = self._events(after=0, limit=1, newest=True)
-        if not last:
-            return
+        target = max([float(record.get("time_s") or 0.0)] + [float(e["time_s"]) for e in last])
+        sim = self.simulation
         try:
-            self.simulation.set_time(float(last[0]["time_s"]))
-            if record.get("state") == "running":
-                self.simulation.start(record.get("speed"))
+            self._record_simulation({**record, "time_s": target})
+            with sim.lock:
+                sim.speed = record.get("speed")
+                sim.state = "running" if record.get("state") == "running" else "paused"
+            sim.set_time(target)  # running: it goes on from there at once
         except (ServiceError, LookupError) as exc:
             log.warning("the previous simulation cannot be resumed: %s", exc)
+            with sim.lock:
+                sim.state, sim.speed = "idle", None
 
     # -- events ---------------------------------------------------------------------------------
 
@@ -820,6 +889,10 @@ class Service:
             if q.predicate != _RECORD or "/job/" not in q.subject.value:
                 continue
             job = Job.from_json(json.loads(q.object.value))
+            if job.orders and not job.assemblies and job.fingerprint:
+                # the process died between storing the orders (with this record) and
+                # recording the assemblies they created: read those from the graph
+                job.assemblies = self._assemblies_of(job.orders)
             if job.status in ("queued", "running"):
                 job.notes.append(f"{_now()}: interrupted by a restart; planned again")
                 job.status, job.progress = "queued", None
@@ -827,6 +900,16 @@ class Service:
             self._jobs[job.id] = job
             if job.idempotency_key:
                 self._by_key[job.idempotency_key] = job.id
+
+    def _assemblies_of(self, order_ids: list[str]) -> list[str]:
+        wanted = set(order_ids)
+        rows = self.store.select(
+            f"""SELECT ?order ?assembly WHERE {{ GRAPH <{ns.KNOWLEDGE_GRAPH}> {{
+              ?a a flermo:Assembly ; flermo:forOrder ?o ; dcterms:identifier ?assembly .
+              ?o dcterms:identifier ?order }} }}"""
+        )
+        found = [r["assembly"].value for r in rows if r["order"].value in wanted]
+        return sorted(found, key=lambda a: (len(a), a))
 
 
 _FILE_NAMES = (

@@ -184,6 +184,15 @@ def parse_request(
     def all_of(name: str) -> list[str]:
         return [v for k, v in fields if k == name]
 
+    for name in ("default-graph-uri", "named-graph-uri", "using-graph-uri",
+                 "using-named-graph-uri"):  # fmt: skip
+        for value in all_of(name):
+            try:
+                ox.NamedNode(value)
+            except ValueError as exc:
+                raise ProtocolError(
+                    400, "sparql-graph-iri", f"{name}={value!r} is not an absolute IRI: {exc}."
+                ) from None
     queries, updates = all_of("query"), all_of("update")
     if direct is not None:
         (queries if direct[0] == "query" else updates).append(direct[1])
@@ -287,6 +296,10 @@ def uses_load(text: str) -> bool:
     return _keyword(text, "LOAD")
 
 
+def uses_from(text: str) -> bool:
+    return _keyword(text, "FROM")
+
+
 # -- the endpoint -----------------------------------------------------------------------
 
 
@@ -367,7 +380,8 @@ class SparqlEndpoint:
         options: dict[str, object] = {}
         if request.default_graphs:
             options["default_graph"] = [ox.NamedNode(g) for g in request.default_graphs]
-        elif self.config.union_default_graph:
+        elif self.config.union_default_graph and not uses_from(request.text):
+            # (a query's own FROM / FROM NAMED make its dataset: the union would override it)
             options["use_default_graph_as_union"] = True
         if request.named_graphs:
             options["named_graphs"] = [ox.NamedNode(g) for g in request.named_graphs]
@@ -521,6 +535,8 @@ def _answer(
             "ask for fewer rows with LIMIT (and OFFSET to page).",
         )
     except (OSError, ValueError) as exc:
+        if config.allow_service and isinstance(exc, OSError) and uses_service(request.text):
+            return error(502, "sparql-service-failed", f"A federated endpoint failed: {exc}")
         return error(500, "sparql-evaluation", str(exc))
     charset = "; charset=utf-8" if media.startswith("text/") else ""
     return {"status": 200, "media_type": media + charset}, bytes(out.buffer)

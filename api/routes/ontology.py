@@ -8,6 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Response
 
 from api.errors import problem
+from api.schemas import problems
 from lmas_kg.ontology import standalone_ontology_graph
 from lmas_kg.sparql_endpoint import negotiate
 
@@ -25,7 +26,10 @@ def _serialised(rdflib_format: str) -> bytes:
 
 @router.get(
     "",
-    responses={200: {"content": {m: {} for m in _MEDIA}, "description": "the ontology"}},
+    responses={
+        200: {"content": {m: {} for m in _MEDIA}, "description": "the ontology"},
+        **problems(406),
+    },
 )
 def get_ontology(
     accept: Annotated[str | None, Header()] = None,

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from api.deps import AuthorisedDep, ServiceDep
+from api.schemas import problems
 from lmas_kg.sparql_endpoint import parse_request
 
 router = APIRouter(prefix="/sparql", tags=["sparql"])
@@ -43,7 +44,12 @@ _RESULTS = {
                 "application/rdf+xml",
             )
         },
-    }
+    },
+    # 400 syntax or protocol, 401/403 an update without the token or not enabled, SERVICE
+    # or LOAD refused, 406 no acceptable format, 413 body too large, 415 content type,
+    # 422 result cap, 502 a federated endpoint failed (SERVICE, when enabled), 503 timeout
+    # or too many queries at once
+    **problems(400, 401, 403, 406, 413, 415, 422, 502, 503),
 }
 
 

@@ -451,3 +451,97 @@ def test_shapes_also_guard_rdf_that_bypassed_the_json_check():
     ]
     rules = {v.rule for v in shacl_violations(mapped)}
     assert {"kind-allowed", "operation-type-unique", "precedence-own-operations"} <= rules
+
+
+def _rules_and_messages(violations: list[Violation], rule: str) -> list[tuple[str, str]]:
+    return [(v.location, v.message) for v in violations if v.rule == rule]
+
+
+def test_every_repeated_listing_is_reported_but_not_the_first():
+    def three_times(fs: Files) -> None:
+        for time_s in (1.0, 2.0):
+            st(fs, 0)["capabilities"].append(
+                {"operation_type": "C_1_3", "processing_time_s": time_s}
+            )
+        st(fs, 1)["equipment"].append({"equipment_type": "rt3", "count": 1})
+
+    violations = validate_files(_mutated(three_times))
+    capabilities = _rules_and_messages(violations, "capability-unique")
+    assert [where for where, _ in capabilities] == ["/0/capabilities/4", "/0/capabilities/5"]
+    assert all("'C_1_3'" in message for _, message in capabilities)
+    requirements = _rules_and_messages(violations, "requirement-unique")
+    assert [where for where, _ in requirements] == ["/1/equipment/2"]
+    assert "equipment type 'rt3';" in requirements[0][1]
+
+
+def test_enough_equipment_names_only_the_operations_no_buildable_station_type_offers():
+    # Without rt4 units STATION_TYPE_3 cannot be built: C_1_8 is offered there only,
+    # C_1_9 and C_1_10 also at STATION_TYPE_5 and STATION_TYPE_4, which can.
+    messages = [
+        m
+        for _, m in _rules_and_messages(
+            validate_files(_mutated(drop_units("rt4"))), "enough-equipment"
+        )
+    ]
+    assert len(messages) == 1 and "'C_1_8'" in messages[0]
+
+
+def test_enough_equipment_compares_the_count_with_the_units():
+    # STATION_TYPE_2 needs two rt3 units; with one left only its own operations fail
+    # (C_1_4 is offered by STATION_TYPE_1 too).
+    def one_rt3(fs: Files) -> None:
+        units = fs["assembly_equipment.json"]
+        units.remove(next(u for u in units if u["equipment_type"] == "rt3"))
+
+    messages = _rules_and_messages(validate_files(_mutated(one_rt3)), "enough-equipment")
+    named = sorted(m.split("'")[1] for _, m in messages)
+    assert named == ["C_1_5", "C_1_6", "C_1_7"]
+
+
+def test_the_data_graph_holds_the_case_and_the_ontology_class_membership_only():
+    from lmas_kg.knowledge.validation import class_membership, data_store
+
+    rdf_type = ox.NamedNode("http://www.w3.org/1999/02/22-rdf-syntax-ns#type")
+    subclass = ox.NamedNode("http://www.w3.org/2000/01/rdf-schema#subClassOf")
+    membership = class_membership()
+    assert {t.predicate for t in membership} == {rdf_type, subclass}
+    assert ox.Triple(f("TransporterKind"), rdf_type, f("EquipmentKind")) in membership
+    mapped = map_case(Case.from_json_files(BASE))
+    store = data_store(mapped.triples)
+    assert len(store) == len(set(mapped.triples) | set(membership))
+
+
+def test_the_shapes_answer_the_same_under_rdflib_sparql():
+    """The shapes are plain SHACL + SPARQL: pyshacl over an rdflib graph (rdflib's SPARQL
+    engine) reports exactly what it reports over the Oxigraph store validation uses."""
+    import pyshacl
+    import rdflib
+
+    from lmas_kg.knowledge.validation import _to_rdflib, class_membership, data_store, shapes_graph
+
+    def mistakes(fs: Files) -> None:
+        st(fs, 0)["capabilities"].append({"operation_type": "C_1_3", "processing_time_s": 1.0})
+        st(fs, 3)["equipment"][1].update(equipment_type="TRANSPORTER")
+        fs["assembly_equipment_type.json"][4].update(spare_for="rt2_SPARE")
+        fs["assembly_type.json"][0]["precedence"].append(["C_1_2", "C_1_1"])
+        fs["shop_floor.json"].update(station_cells=[[2, 2], [0, 0], [3, 9]])
+        drop_units("rt4")(fs)
+
+    mapped = map_case(Case.from_json_files(_mutated(mistakes)))
+    graph = rdflib.Graph()
+    for t in [*mapped.triples, *class_membership()]:
+        graph.add((_to_rdflib(t.subject), _to_rdflib(t.predicate), _to_rdflib(t.object)))
+
+    def results(data: Any) -> set[tuple[Any, ...]]:
+        _, report, _ = pyshacl.validate(data, shacl_graph=shapes_graph(), inference="none")
+        sh = rdflib.Namespace("http://www.w3.org/ns/shacl#")
+        return {
+            tuple(
+                report.value(r, p) for p in (sh.sourceShape, sh.focusNode, sh.resultPath, sh.value)
+            )
+            for r in report.subjects(rdflib.RDF.type, sh.ValidationResult)
+        }
+
+    found = results(graph)
+    assert len(found) >= 6
+    assert found == results(data_store(mapped.triples))

@@ -4,8 +4,11 @@
 list means valid). The JSON shape of each file is checked first (`json_shape`); when any
 file is malformed the SHACL stage is skipped, since the case cannot be mapped to RDF.
 Otherwise the case is mapped (`mapping.map_case`) and pyshacl runs the shapes of
-`shapes/` over the mapped case plus Holontology (loaded once), without inference. Each
-SHACL result is told back as a file, a JSON pointer, the shape's rule id
+`shapes/` over the mapped case plus Holontology's class membership (its `rdf:type` and
+`rdfs:subClassOf` triples, loaded once), without inference. The data graph is an
+in-memory Oxigraph store, which pyshacl supports natively: it evaluates the core
+constraints itself and hands each SPARQL-based constraint, with `$this` pre-bound, to
+Oxigraph. Each SHACL result is told back as a file, a JSON pointer, the shape's rule id
 (its `dcterms:identifier`) and its message.
 """
 
@@ -15,7 +18,7 @@ import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache, lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
@@ -23,8 +26,7 @@ from urllib.parse import unquote
 import pyoxigraph as ox
 import pyshacl
 import rdflib
-from rdflib.namespace import DCTERMS, RDF, SH
-from rdflib.plugins.sparql import prepareQuery
+from rdflib.namespace import DCTERMS, RDF, RDFS, SH
 
 from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import json_shape
@@ -128,6 +130,25 @@ def ontology_graph() -> rdflib.Graph:
     return graph
 
 
+_MEMBERSHIP = (ox.NamedNode(str(RDF.type)), ox.NamedNode(str(RDFS.subClassOf)))
+
+
+@cache
+def class_membership() -> tuple[ox.Triple, ...]:
+    """The part of Holontology the shapes need, parsed once per process: its `rdf:type`
+    and `rdfs:subClassOf` triples, which decide SHACL class membership (`sh:class`,
+    `sh:targetClass`), e.g. that `flermo:TransporterKind` is a `flermo:EquipmentKind`.
+    No shape reads any other ontology triple."""
+    triples: list[ox.Triple] = []
+    for file in sorted(knowledge_dir("holontology").glob("*.ttl")):
+        for quad in ox.parse(
+            path=file, format=ox.RdfFormat.TURTLE, base_iri=file.as_uri(), rename_blank_nodes=True
+        ):
+            if quad.predicate in _MEMBERSHIP:
+                triples.append(ox.Triple(quad.subject, quad.predicate, quad.object))
+    return tuple(triples)
+
+
 @cache
 def shapes_graph() -> rdflib.Graph:
     """The SHACL shapes of `shapes/`, parsed once per process."""
@@ -147,48 +168,35 @@ def _to_rdflib(term: ox.NamedNode | ox.BlankNode | ox.Literal) -> rdflib.term.No
     return rdflib.Literal(term.value, datatype=rdflib.URIRef(term.datatype.value))
 
 
-@lru_cache(maxsize=256)
-def _prepared(text: str) -> Any:
-    return prepareQuery(text)
+def data_store(triples: list[ox.Triple]) -> ox.Store:
+    """An in-memory Oxigraph store of `triples` plus Holontology's class membership.
 
-
-class _DataGraph(rdflib.Graph):
-    """An rdflib graph that parses each distinct SPARQL text once.
-
-    pyshacl runs a SPARQL-based constraint once per focus node, and rdflib would parse
-    the same text every time; parsing, not evaluating, dominated validation time.
+    pyshacl validates an Oxigraph store in place: SPARQL-based constraints run in
+    Oxigraph (rdflib's engine took seconds on the largest cases), so no rdflib copy of
+    the data is built.
     """
-
-    def query(self, query_object: Any, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
-        if isinstance(query_object, str) and not kwargs.get("initNs"):
-            query_object = _prepared(query_object)
-        return super().query(query_object, *args, **kwargs)
-
-
-def data_graph(triples: list[ox.Triple]) -> rdflib.Graph:
-    """An rdflib graph of `triples` plus Holontology."""
-    graph = _DataGraph()
-    graph += ontology_graph()
-    graph.addN(
-        (_to_rdflib(t.subject), _to_rdflib(t.predicate), _to_rdflib(t.object), graph)
-        for t in triples
-    )
-    return graph
+    store = ox.Store()
+    store.extend(ox.Quad(t.subject, t.predicate, t.object) for t in triples)
+    store.extend(ox.Quad(t.subject, t.predicate, t.object) for t in class_membership())
+    return store
 
 
 def shacl_violations(mapped: MappedCase) -> list[Violation]:
     """Run the shapes over a mapped case and tell each result in terms of the files."""
     shapes = shapes_graph()
     conforms, report, _ = pyshacl.validate(
-        data_graph(mapped.triples),
+        data_store(mapped.triples),
         shacl_graph=shapes,
         inference="none",
         inplace=True,
         abort_on_first=False,
         allow_warnings=True,
         meta_shacl=False,
-        advanced=True,
+        advanced=False,
+        js=False,
     )
+    if isinstance(report, Exception):  # a shape pyshacl cannot run (ValidationFailure)
+        raise report
     if conforms:
         return []
     out: set[Violation] = set()
@@ -196,7 +204,8 @@ def shacl_violations(mapped: MappedCase) -> list[Violation]:
         out.update(_violations_of(report, result, shapes, mapped))
     order = {name: i for i, name in enumerate(FILES)}
     return sorted(
-        out, key=lambda v: (order.get(v.file, len(order)), _pointer_key(v.location), v.rule)
+        out,
+        key=lambda v: (order.get(v.file, len(order)), _pointer_key(v.location), v.rule, v.message),
     )
 
 

@@ -13,6 +13,7 @@ from fastapi.staticfiles import StaticFiles
 
 from api import errors
 from api.routes import (
+    disruptions,
     events,
     holons,
     jobs,
@@ -80,8 +81,8 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
     )
     app.state.settings = settings
     errors.install(app)
-    for module in (knowledge, orders, jobs, schedule, snapshot, holons, simulation, events,
-                   sparql, ontology, ui):  # fmt: skip
+    for module in (knowledge, orders, jobs, schedule, snapshot, holons, simulation,
+                   disruptions, events, sparql, ontology, ui):  # fmt: skip
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(errors.JsonBodyGuard, max_depth=settings.max_json_depth)

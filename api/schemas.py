@@ -211,3 +211,45 @@ class SimulationTime(BaseModel):
     model_config = ConfigDict(strict=True, allow_inf_nan=False)
 
     time_s: float = Field(ge=0)
+
+
+# -- disruptions ------------------------------------------------------------------------------
+
+
+class DisruptionRequest(BaseModel):
+    """A failure to inject: which equipment unit, when, and the strategy asked for."""
+
+    model_config = ConfigDict(
+        allow_inf_nan=False,
+        json_schema_extra={"example": {"unit": "rt1_2", "at": None, "strategy": "AUTO"}},
+    )
+
+    unit: str = Field(min_length=1, description="an equipment unit id, e.g. rt1_2")
+    at: float | str | None = Field(
+        None,
+        description='null or "now": now; seconds (or "t=SECONDS"): at that simulated time; '
+        "an operation id (e.g. AH-0-OP-A_1_9): at the end of that operation",
+    )
+    strategy: str = Field("AUTO", description="LOCAL_FIX | REORGANIZATION | AUTO")
+
+
+class DisruptionOut(BaseModel):
+    """A failure and how the switch mechanism holon handled it (execution.json's
+    `disruptions` entries), with its status: armed | waiting (the operation on the unit's
+    station finishes first) | handling | handled."""
+
+    model_config = ConfigDict(extra="allow")
+
+    id: int
+    status: str
+    unit: str
+    station: str | None
+    at_s: float | None
+    strategy: str | None = Field(description="as applied: LOCAL_FIX | REORGANIZATION")
+    chosen_by: str = Field(description="operator | auto")
+    predicted: dict[str, float | None] | None
+    handling_duration_s: float | None
+    replacement: str | None
+    requested: str
+    at_operation_end: str | None
+    requested_at_s: float

@@ -12,6 +12,14 @@ transaction, so a restarted service finds every accepted order with its job; a j
 was queued or running when the process died is planned again. The simulation's control
 state is recorded on every command; on restart an execution found in the graph is replayed
 (deterministically) up to its last committed transition and resumes as it was.
+Injected failures (`inject_disruption`) are part of that control state: each request (unit,
+absolute failure time or operation, strategy), the original plan and every decision of the
+switch mechanism holon (strategy, spare delay, the re-plan put in force) are recorded, so the
+replay re-arms the same failures and replays the same decisions instead of re-planning.
+Not covered: a decision taken in the instant between an event's commit and the control
+record's write (a crash there re-decides, and a re-plan may differ), and a reorganisation
+that found no plan (the switch mechanism records no decision for it, so the decisions of
+later failures would be replayed one failure early). A reset forgets the failures.
 """
 
 from __future__ import annotations
@@ -47,6 +55,7 @@ from lmas_kg.store import KnowledgeStore
 log = logging.getLogger(__name__)
 
 SERVICE_GRAPH = ns.GRAPH + "service"
+_NOW_EPS_S = 1e-7  # "now" for a failure: just after the last event
 SVC = ns.BASE + "service#"
 _RECORD = ox.NamedNode(SVC + "record")
 _SERVICE_GRAPH = ox.NamedNode(SERVICE_GRAPH)
@@ -194,6 +203,13 @@ class Simulation:
         self._pace: tuple[float, float] = (0.0, 0.0)  # (wall, sim) at the last (re)start
         self._on_change = on_change
         self.error: str | None = None
+        # failure injections (POST /disruptions): the requests in order, the armed specs
+        # (the same objects the switch mechanism holds), the first-seen decisions' details
+        self.disruption_options: dict[str, Any] = {}
+        self.injections: list[dict[str, Any]] = []
+        self._specs: list[Any] = []
+        self._first_seen: dict[int, dict[str, Any]] = {}
+        self._noted: tuple[int, int] = (0, 0)
 
     # -- building ---------------------------------------------------------------------
 
@@ -246,6 +262,7 @@ class Simulation:
             self.plan = None
             self.state = "idle"
             self.error = None
+            self._forget_disruptions()
             self._changed()
 
     def set_time(self, t: float) -> None:
@@ -298,6 +315,7 @@ class Simulation:
                     if self._stop.is_set():
                         return
                     ex.run(until=nxt)
+                    self._note_disruptions()
             with self.lock:
                 if not self._stop.is_set() and ex.finished:
                     self.state = "finished"
@@ -308,6 +326,250 @@ class Simulation:
                 self.state = "paused"
                 self.error = f"{type(exc).__name__}: {exc}"
                 self._changed()
+
+    # -- disruptions (POST /disruptions) ----------------------------------------------
+
+    def _smh(self, ex, replay: list[Any] | None = None):
+        """The execution's switch mechanism holon, created on the first injection."""
+        from lmas_kg.disruption import SwitchMechanism
+
+        if ex.disruptions is None:
+            SwitchMechanism(ex, self.plan, [], replay=replay, **self.disruption_options)
+        return ex.disruptions
+
+    def inject(self, unit: str, at: float | str | None, strategy: str) -> dict[str, Any]:
+        """Arm a failure of equipment unit `unit` (validated first; nothing is armed when a
+        rule is broken): `at` None/"now" (now), seconds or "t=SECONDS" (a simulated time),
+        or an operation id (at its end). A paused simulation handles a failure that is due
+        at once; a running one as it gets there."""
+        from lmas_kg.disruption import STRATEGIES, FailureSpec
+
+        with self.lock:
+            ex = self._ensure()
+            if self.state == "finished" or ex.finished:
+                raise Conflict(
+                    "simulation-finished",
+                    "The simulation has finished: reset it (or set an earlier time) first.",
+                )
+            violations: list[Violation] = []
+
+            def bad(location: str, rule: str, message: str) -> None:
+                violations.append(Violation("request", location, rule, message))
+
+            units = [u.id for u in ex.case.equipment]
+            if unit not in units:
+                known = ", ".join(units)
+                bad("/unit", "unit-known", f"There is no equipment unit {unit!r} ({known}).")
+            strategy = str(strategy).strip().upper()
+            strategy = {"LF": "LOCAL_FIX", "RO": "REORGANIZATION"}.get(strategy, strategy)
+            if strategy not in STRATEGIES:
+                known = ", ".join(STRATEGIES)
+                bad("/strategy", "strategy-known", f"Unknown strategy {strategy!r} ({known}).")
+            at_s: float | None = None
+            operation: str | None = None
+            if isinstance(at, str):
+                text_at = at.strip()
+                if text_at.lower() in ("", "now"):
+                    at = None
+                elif text_at.lower().startswith("t="):
+                    try:
+                        at = float(text_at[2:])
+                    except ValueError:
+                        bad("/at", "at-time", f"{at!r} is not a time (t=SECONDS).")
+                        at = None
+                else:
+                    operation, at = text_at, None
+                    planned = {o.id for o in (self.plan.operations if self.plan else [])}
+                    if operation not in planned:
+                        bad("/at", "operation-known", f"No planned operation {operation!r}.")
+                    elif operation in self._ended_operations(ex):
+                        bad("/at", "operation-pending", f"{operation!r} has ended already.")
+            if isinstance(at, bool) or (at is not None and not isinstance(at, (int, float))):
+                bad("/at", "at-form", "at is null, seconds or an operation id.")
+            elif isinstance(at, (int, float)):
+                if not 0 <= at < float("inf"):
+                    bad("/at", "at-nonnegative", "The failure time is seconds >= 0.")
+                else:
+                    at_s = float(at)
+            if violations:
+                raise InvalidInput(violations)
+            smh = ex.disruptions
+            if smh is not None and unit in smh.failed:
+                raise Conflict("unit-failed", f"Unit {unit} has failed already.")
+            if any(i["unit"] == unit for i in self.injections):
+                raise Conflict("unit-failure-armed", f"A failure of unit {unit} is armed already.")
+            if operation is None:
+                # now: just after the last event (a distinct instant, so that a replay puts
+                # it at the same place among the events); a paced run: where its clock is
+                now = ex.now
+                if at_s is None and self.state == "running" and self.speed is not None:
+                    at_s = self.now()
+                at_s = max(now + _NOW_EPS_S, at_s if at_s is not None else 0.0)
+            spec = FailureSpec(unit, at_s, operation, strategy)
+            smh = self._smh(ex)
+            smh.add(spec)
+            self._specs.append(spec)
+            ident = len(self.injections) + 1
+            self.injections.append(
+                {
+                    "id": ident,
+                    "unit": unit,
+                    "at_s": at_s,
+                    "operation": operation,
+                    "strategy": strategy,
+                    "requested_at_s": round(ex.now, 6),
+                }
+            )
+            due = at_s is not None and at_s <= ex.now + 2 * _NOW_EPS_S
+            if self.state == "paused" and ex.configured and due:
+                ex.run(until=at_s)  # handle it now (a running one gets there itself)
+            self._note_disruptions(force=True)
+            return self.disruption_view(ident)
+
+    @staticmethod
+    def _ended_operations(ex) -> set[str]:
+        from lmas_kg.holons.sparql import render
+
+        if not ex.configured:
+            return set()
+        rows = ex.store.select(render("executed_operations"))
+        return {r["id"].value for r in rows if r.get("end") is not None}
+
+    def _records_by_injection(self) -> dict[int, dict[str, Any]]:
+        ex = self.execution
+        smh = None if ex is None else ex.disruptions
+        if smh is None:
+            return {}
+        handled = [r for r in smh.records if "ignored" not in r]
+        by_spec = {id(spec): rec for spec, rec in zip(smh.handled_specs, handled, strict=False)}
+        out = {}
+        for inj, spec in zip(self.injections, self._specs, strict=False):
+            if id(spec) in by_spec:
+                out[inj["id"]] = by_spec[id(spec)]
+        return out
+
+    def disruption_view(self, ident: int) -> dict[str, Any]:
+        with self.lock:
+            for view in self.disruption_views():
+                if view["id"] == ident:
+                    return view
+        raise NotFound("disruption", f"There is no disruption {ident}.")
+
+    def disruption_views(self) -> list[dict[str, Any]]:
+        """Every injected failure: its record as in execution.json's `disruptions` once the
+        switch mechanism has handled it, and its status (armed, waiting: the operation on
+        the unit's station finishes first, handling, handled)."""
+        with self.lock:
+            ex = self.execution
+            smh = None if ex is None else ex.disruptions
+            records = self._records_by_injection()
+            waiting = set()
+            if smh is not None:
+                waiting = {id(spec) for lst in smh.waiting.values() for spec, _ in lst}
+            out = []
+            for inj, spec in zip(self.injections, self._specs, strict=False):
+                rec = records.get(inj["id"])
+                view: dict[str, Any] = {
+                    "unit": inj["unit"],
+                    "station": None,
+                    "at_s": inj["at_s"],
+                    "strategy": None,
+                    "chosen_by": "auto" if inj["strategy"] == "AUTO" else "operator",
+                    "predicted": None,
+                    "handling_duration_s": None,
+                    "replacement": None,
+                    "requested": inj["strategy"],
+                    "injected": spec.text(),
+                }
+                if rec is not None:
+                    view.update({k: v for k, v in rec.items() if k != "iri"})
+                    view.update(self._first_seen.get(inj["id"], {}))
+                    done = rec.get("handling_duration_s") is not None
+                    view["status"] = "handled" if done else "handling"
+                else:
+                    view["status"] = "waiting" if id(spec) in waiting else "armed"
+                view["id"] = inj["id"]
+                view["at_operation_end"] = inj["operation"]
+                view["requested_at_s"] = inj["requested_at_s"]
+                out.append(view)
+            return out
+
+    def _note_disruptions(self, force: bool = False) -> None:
+        """Keep what the switch mechanism decided (recorded with the control state, so a
+        restart replays the same decisions) and the first-seen reasons and predictions (a
+        replay only says "replayed decision")."""
+        ex = self.execution
+        smh = None if ex is None else ex.disruptions
+        if smh is None:
+            return
+        for ident, rec in self._records_by_injection().items():
+            if (
+                ident not in self._first_seen
+                and rec.get("strategy") is not None
+                and rec.get("reason") != "replayed decision"
+            ):
+                keep = ("predicted", "reason", "prediction_wall_s", "planning_wall_s",
+                        "reorganization")  # fmt: skip
+                self._first_seen[ident] = {k: rec[k] for k in keep if k in rec}
+        done = sum(1 for r in smh.records if r.get("handling_duration_s") is not None)
+        noted = (len(self._decisions()), done)
+        if force or noted != self._noted:
+            self._noted = noted
+            self._changed()
+
+    def _decisions(self) -> list[Any]:
+        smh = None if self.execution is None else self.execution.disruptions
+        if smh is None:
+            return []
+        replay_init = getattr(smh, "_replay_init", [])
+        return smh.decisions if len(smh.decisions) >= len(replay_init) else replay_init
+
+    def _persisted_disruptions(self) -> dict[str, Any]:
+        return {
+            "original": None if self.plan is None else self.plan.to_json(),
+            "injections": self.injections,
+            "decisions": [
+                {
+                    "strategy": d.strategy,
+                    "delay_s": d.delay_s,
+                    "charge_s": d.charge_s,
+                    "plan": None if d.plan is None else d.plan.to_json(),
+                }
+                for d in self._decisions()
+            ],
+            "first_seen": {str(k): v for k, v in self._first_seen.items()},
+        }
+
+    def restore_disruptions(self, saved: dict[str, Any]) -> None:
+        """Re-arm the failures a previous process recorded, with its decisions replayed
+        (the plan in force is put back to the original one first: the replay re-plans)."""
+        from lmas_kg.disruption import Decision, FailureSpec
+        from lmas_kg.planning.plan_graph import store_schedule
+
+        with self.lock:
+            if saved.get("original"):
+                store_schedule(self.store, Schedule.from_json(saved["original"]))
+            ex = self._ensure()
+            decisions = [
+                Decision(
+                    d["strategy"],
+                    delay_s=d.get("delay_s", 0.0),
+                    plan=None if d.get("plan") is None else Schedule.from_json(d["plan"]),
+                    charge_s=d.get("charge_s", 0.0),
+                )
+                for d in saved.get("decisions", [])
+            ]
+            smh = self._smh(ex, replay=decisions)
+            for inj in saved.get("injections", []):
+                spec = FailureSpec(inj["unit"], inj["at_s"], inj["operation"], inj["strategy"])
+                smh.add(spec)
+                self._specs.append(spec)
+                self.injections.append(dict(inj))
+            self._first_seen = {int(k): v for k, v in saved.get("first_seen", {}).items()}
+
+    def _forget_disruptions(self) -> None:
+        self.injections, self._specs, self._first_seen = [], [], {}
+        self._noted = (0, 0)
 
     # -- reading ----------------------------------------------------------------------
 
@@ -336,14 +598,15 @@ class Simulation:
 
     def _changed(self) -> None:
         ex = self.execution
-        self._on_change(
-            {
-                "state": self.state,
-                "speed": self.speed,
-                "time_s": 0.0 if ex is None else ex.now,
-                "active": ex is not None,
-            }
-        )
+        state: dict[str, Any] = {
+            "state": self.state,
+            "speed": self.speed,
+            "time_s": 0.0 if ex is None else ex.now,
+            "active": ex is not None,
+        }
+        if self.injections:
+            state["disruptions"] = self._persisted_disruptions()
+        self._on_change(state)
 
 
 # -- the facade -------------------------------------------------------------------------
@@ -355,6 +618,10 @@ class Service:
         self.config = config or ServiceConfig()
         self.sparql = SparqlEndpoint(store, self.config.sparql)
         self.simulation = Simulation(store, self._record_simulation)
+        self.simulation.disruption_options = {
+            "replan_limit_s": min(10.0, self.config.plan_time_limit_s),
+            "threads": self.config.plan_threads,
+        }
         self._jobs: dict[str, Job] = {}
         self._by_key: dict[str, str] = {}
         self._orders_lock = threading.Lock()
@@ -787,15 +1054,47 @@ class Service:
         return self.simulation.status()
 
     def execution_record(self) -> dict[str, Any]:
-        """The run record so far (execution.md): planned vs executed per operation."""
+        """The run record so far (execution.md): planned vs executed per operation (with
+        failures: the disruptions, and the executed schedule as re-planned or fixed)."""
         from lmas_kg.simulation.record import build_record
 
         with self.simulation.exclusive() as ex:
             if ex is None or self.simulation.plan is None:
                 raise NotFound("no-execution", "Nothing is being executed.")
-            record = build_record(ex, self.simulation.plan).to_json()
+            if ex.disruptions is not None:
+                from lmas_kg.disruption.record import build_disruption_record
+
+                record = build_disruption_record(ex, ex.disruptions).to_json()
+                views = self.simulation.disruption_views()
+                handled = {v["injected"]: v for v in views if v["status"] != "armed"}
+                record["disruptions"] = [
+                    handled.get(d.get("injected"), d) for d in record["disruptions"]
+                ]
+            else:
+                record = build_record(ex, self.simulation.plan).to_json()
             record["simulation"] = self.simulation.status()
             return record
+
+    # -- disruptions (UC2: failure injection, the switch mechanism holon) ------------------------
+
+    def inject_disruption(
+        self, unit: str, at: float | str | None = None, strategy: str = "AUTO"
+    ) -> dict[str, Any]:
+        """Fail equipment unit `unit` of the execution of the plan in force (`at`: None for
+        now, simulated seconds, or an operation id: at its end; `strategy`: LOCAL_FIX,
+        REORGANIZATION or AUTO). The failure is recorded with the simulation's control
+        state, with the switch mechanism's decisions as they are taken, so a restart
+        replays the same run. Returns the disruption's record (its status says whether it
+        is handled yet)."""
+        if not self.disruptions_available():
+            raise Conflict("no-disruptions", "The disruption layer is not installed.")
+        return self.simulation.inject(unit, at, strategy)
+
+    def disruptions(self) -> list[dict[str, Any]]:
+        return self.simulation.disruption_views()
+
+    def disruption(self, ident: int) -> dict[str, Any]:
+        return self.simulation.disruption_view(ident)
 
     def _record_simulation(self, state: dict[str, Any]) -> None:
         self.store.update(_record_update(ns.instance_iri("simulation", "current"), state,
@@ -819,6 +1118,8 @@ class Service:
             with sim.lock:
                 sim.speed = record.get("speed")
                 sim.state = "running" if record.get("state") == "running" else "paused"
+                if record.get("disruptions"):
+                    sim.restore_disruptions(record["disruptions"])
             sim.set_time(target)  # running: it goes on from there at once
         except (ServiceError, LookupError) as exc:
             log.warning("the previous simulation cannot be resumed: %s", exc)

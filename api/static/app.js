@@ -53,6 +53,7 @@ async function showCase(res) {
   $("order-id").value = `ORDER_${n}`;
   scheduleKey = null;
   refreshGantt();
+  fillUnits();
 }
 
 $("example-form").addEventListener("submit", async (e) => {
@@ -253,6 +254,69 @@ async function refreshHolons() {
   if (rows.length) $("holon-rows").replaceChildren(...rows.map(holonRow));
 }
 
+// -- disruptions ---------------------------------------------------------------------------
+
+async function fillUnits() {
+  const res = await api("GET", "/knowledge");
+  if (!res.ok) return;
+  const units = (res.data["assembly_equipment.json"] || []).map((u) => u.id);
+  const select = $("fail-unit");
+  const was = select.value;
+  select.replaceChildren(...units.map((u) => new Option(u, u)));
+  if (units.includes(was)) select.value = was;
+}
+
+function failureTime() {
+  const text = $("fail-at").value.trim();
+  if (!text || text.toLowerCase() === "now") return null;
+  const n = Number(text);
+  return Number.isFinite(n) ? n : text;
+}
+
+function describe(d) {
+  const at = d.at_s === null || d.at_s === undefined ? `end of ${d.at_operation_end}` : `t = ${d.at_s.toFixed(1)} s`;
+  let text = `#${d.id} ${d.unit} at ${at}: ${d.status}`;
+  if (d.strategy) text += `, ${d.strategy} (${d.chosen_by})`;
+  if (d.replacement) text += `, replacement ${d.replacement}`;
+  if (d.handling_duration_s !== null && d.handling_duration_s !== undefined) {
+    text += `, handled in ${d.handling_duration_s.toFixed(1)} s`;
+  }
+  if (d.fallback) text += ` (${d.fallback})`;
+  return text;
+}
+
+async function injectFailure(e) {
+  e.preventDefault();
+  const body = { unit: $("fail-unit").value, at: failureTime(), strategy: $("fail-strategy").value };
+  say($("disruption-status"), "Injecting…");
+  const res = await api("POST", "/disruptions", body);
+  if (!res.ok) return explain($("disruption-status"), res);
+  say($("disruption-status"), "Failure injected: " + describe(res.data));
+  refreshDisruptions();
+}
+
+async function refreshDisruptions() {
+  const res = await api("GET", "/disruptions");
+  if (!res.ok) return;
+  const list = res.data;
+  $("disruption-table").hidden = list.length === 0;
+  const fmt = (x) => (x === null || x === undefined ? "–" : Number(x).toFixed(1));
+  $("disruption-rows").replaceChildren(...list.map((d) => {
+    const tr = document.createElement("tr");
+    tr.dataset.disruption = String(d.id);
+    const pred = d.predicted ? Object.entries(d.predicted).map(([k, v]) => `${k} ${fmt(v)}`).join(", ") : "–";
+    const at = d.at_s === null || d.at_s === undefined ? `end of ${d.at_operation_end}` : fmt(d.at_s);
+    for (const text of [d.id, d.unit, d.station || "–", at, d.strategy || `(${d.requested} asked)`, d.chosen_by,
+      pred, fmt(d.handling_duration_s), d.replacement || "–", d.status]) {
+      const td = document.createElement("td");
+      td.textContent = String(text);
+      tr.append(td);
+    }
+    tr.lastChild.className = "disruption-" + d.status;
+    return tr;
+  }));
+}
+
 // -- the live loop ------------------------------------------------------------------------
 
 let busy = false;
@@ -268,6 +332,7 @@ async function tick() {
       document.body.dataset.simulation = s.state;
       await refreshGantt(s.configured ? s : null);
       if (s.configured) await refreshHolons();
+      if (document.body.dataset.disruptions === "true") await refreshDisruptions();
     }
   } finally {
     busy = false;
@@ -283,12 +348,7 @@ function init() {
   if (document.body.dataset.disruptions !== "true") {
     $("disruption-status").textContent = "Failure injection arrives with the disruption service; it is not available on this server yet.";
   }
-  $("disruption-form").addEventListener("submit", async (e) => {
-    e.preventDefault();
-    const res = await api("POST", "/disruptions", { unit: $("fail-unit").value, strategy: $("fail-strategy").value });
-    if (!res.ok) return explain($("disruption-status"), res);
-    say($("disruption-status"), "Failure injected: " + JSON.stringify(res.data));
-  });
+  $("disruption-form").addEventListener("submit", injectFailure);
   api("GET", "/knowledge/summary").then((res) => { if (res.ok) showCase(res); });
   tick();
   setInterval(tick, 700);

@@ -121,13 +121,15 @@ def test_operator_page_case_order_gantt_and_holons(page):
     disabled = page.locator("#disruption-form fieldset").get_attribute("disabled")
     if disabled is not None:
         assert "not available" in page.text_content("#disruption-status")
-    else:  # pragma: no cover - the disruption issue comes later
-        page.fill("#fail-unit", "rt1_1")
+    else:
+        page.select_option("#fail-unit", "rt1_1")
         page.select_option("#fail-strategy", "LOCAL_FIX")
         page.click("#disruption-form button")
         page.wait_for_function(
             "document.querySelector('#disruption-status').textContent.includes('injected')"
         )
+        page.wait_for_selector("tr[data-disruption='1']")
+        shot(page, "operator-disruption.png")
 
 
 def test_violations_are_shown_to_the_operator(page):

@@ -254,3 +254,147 @@ def test_accepted_orders_survive_a_crash(tmp_path):
             assert replay.status_code == 202 and replay.json()["job"]["id"] == job_id
     finally:
         srv.stop()
+
+
+# -- disruptions (POST /disruptions) -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pump_server(tmp_path_factory: pytest.TempPathFactory):
+    """A server with the example case pump-c1 loaded and its order ORDER_1 planned."""
+    tmp = tmp_path_factory.mktemp("pump")
+    srv = start_server(tmp, plan_time_limit_s=4)
+    try:
+        with srv.client() as c:
+            assert c.post("/knowledge/examples/pump-c1").status_code == 200
+            r = c.post("/jobs")
+            assert r.status_code == 202, r.text
+            assert wait_job(c, r.json()["id"])["status"] == "done"
+        yield srv
+    finally:
+        srv.stop()
+
+
+def run_to_the_end(c: httpx.Client) -> dict:
+    assert c.post("/simulation/start", json={"paced": False}).status_code == 200
+    wait_for(lambda: c.get("/simulation").json()["state"] == "finished", timeout_s=120)
+    return c.get("/simulation/record").json()
+
+
+def assert_every_operation_once(c: httpx.Client, record: dict) -> None:
+    planned = sorted(o["id"] for o in c.get("/schedule").json()["operations"])
+    executed = sorted(o["id"] for o in record["executed"]["operations"])
+    assert executed == planned or len(executed) == len(set(executed)) == 15
+    assert len(executed) == len(set(executed)) and record["executed_completion_s"] is not None
+
+
+@pytest.mark.parametrize(
+    ("unit", "strategy", "applied", "replacement"),
+    [
+        ("rt2_1", "LOCAL_FIX", "LOCAL_FIX", "rt2_SPARE_1"),
+        ("rt3_1", "AUTO", None, None),
+        ("rt1_2", "REORGANIZATION", "REORGANIZATION", None),
+    ],
+)
+def test_inject_a_failure_into_a_running_simulation(
+    pump_server: Server, unit, strategy, applied, replacement
+):
+    with pump_server.client() as c:
+        c.post("/simulation/reset")
+        assert c.get("/disruptions").json() == []
+        assert c.post("/simulation/start", json={"speed": 200}).json()["state"] == "running"
+        wait_for(lambda: c.get("/simulation").json()["time_s"] > 50)
+        r = c.post("/disruptions", json={"unit": unit, "at": None, "strategy": strategy})
+        assert r.status_code == 202, r.text
+        armed = r.json()
+        assert armed["unit"] == unit and armed["requested"] == strategy
+        assert armed["status"] in ("armed", "waiting", "handling", "handled")
+        assert r.headers["location"] == f"/disruptions/{armed['id']}"
+        assert_problem(
+            c.post("/disruptions", json={"unit": unit, "strategy": strategy}), 409
+        )  # armed already
+        record = run_to_the_end(c)
+        [d] = c.get("/disruptions").json()
+        assert d == c.get(f"/disruptions/{armed['id']}").json()
+        assert d["status"] == "handled" and d["unit"] == unit
+        assert d["at_s"] == pytest.approx(armed["at_s"], abs=1e-5)
+        assert d["station"] and d["handling_duration_s"] is not None
+        assert d["chosen_by"] == ("auto" if strategy == "AUTO" else "operator")
+        assert d["strategy"] in ("LOCAL_FIX", "REORGANIZATION")
+        if applied:
+            assert d["strategy"] == applied
+        if strategy == "AUTO":
+            assert set(d["predicted"]) == {"LOCAL_FIX", "REORGANIZATION"}
+        if replacement:
+            assert d["replacement"] == replacement
+        for key in ("unit", "station", "at_s", "strategy", "chosen_by", "replacement"):
+            assert record["disruptions"][0][key] == d[key], key
+        assert_every_operation_once(c, record)
+
+
+def test_failure_at_the_end_of_an_operation_and_bad_requests(pump_server: Server):
+    with pump_server.client() as c:
+        c.post("/simulation/reset")
+        op = c.get("/schedule").json()["operations"][2]["id"]
+        r = c.post("/disruptions", json={"unit": "rt2_1", "at": op, "strategy": "LOCAL_FIX"})
+        assert r.status_code == 202, r.text
+        assert r.json()["status"] == "armed" and r.json()["at_operation_end"] == op
+        body = assert_problem(
+            c.post("/disruptions", json={"unit": "NOPE", "at": "NO-OP", "strategy": "X"}), 422
+        )
+        assert {v["rule"] for v in body["violations"]} == {
+            "unit-known",
+            "operation-known",
+            "strategy-known",
+        }
+        assert all(v["file"] == "request" for v in body["violations"])
+        assert_problem(c.post("/disruptions", json={"unit": "rt1_1", "at": -3}), 422)
+        assert_problem(c.post("/disruptions", json={"at": 3}), 422)
+        assert_problem(c.get("/disruptions/99"), 404)
+        assert len(c.get("/disruptions").json()) == 1
+        record = run_to_the_end(c)
+        [d] = c.get("/disruptions").json()
+        assert d["status"] == "handled" and d["strategy"] == "LOCAL_FIX"
+        ends = {o["id"]: o["end_s"] for o in record["executed"]["operations"]}
+        assert d["at_s"] == pytest.approx(ends[op], abs=1e-5)
+        assert_every_operation_once(c, record)
+        assert_problem(c.post("/disruptions", json={"unit": "rt1_1"}), 409)  # finished
+
+
+def test_disruptions_need_a_simulation_and_the_token(tmp_path):
+    srv = start_server(tmp_path, token="s3cret")
+    try:
+        with httpx.Client(base_url=srv.url, timeout=30) as c:
+            assert_problem(c.post("/disruptions", json={"unit": "rt1_1"}), 401)
+            assert_problem(c.post("/disruptions", json={"unit": "rt1_1"}, headers=srv.headers), 409)
+            assert c.get("/disruptions").json() == []
+    finally:
+        srv.stop()
+
+
+def test_an_injected_failure_is_replayed_after_a_crash(tmp_path):
+    srv = start_server(tmp_path, plan_time_limit_s=4)
+    try:
+        with srv.client() as c:
+            assert c.post("/knowledge/examples/pump-c1").status_code == 200
+            assert wait_job(c, c.post("/jobs").json()["id"])["status"] == "done"
+            c.post("/simulation/start", json={"speed": 200})
+            wait_for(lambda: c.get("/simulation").json()["time_s"] > 50)
+            c.post("/simulation/pause")
+            r = c.post("/disruptions", json={"unit": "rt1_2", "strategy": "REORGANIZATION"})
+            assert r.status_code == 202, r.text
+            assert r.json()["status"] == "handling"  # handled at once: the clock stands
+            wait_for(lambda: c.put("/simulation/time", json={"time_s": 6000}).status_code == 200)
+            before = c.get("/disruptions").json()
+            events = c.get("/events", params={"limit": 10000}).json()
+        srv.kill()
+        srv = start_server(tmp_path, store=srv.store, plan_time_limit_s=4)
+        with srv.client() as c:
+            assert c.get("/simulation").json()["state"] == "paused"
+            assert c.get("/disruptions").json() == before
+            assert c.get("/events", params={"limit": 10000}).json() == events
+            record = run_to_the_end(c)
+            assert record["disruptions"][0]["strategy"] == "REORGANIZATION"
+            assert_every_operation_once(c, record)
+    finally:
+        srv.stop()

@@ -45,7 +45,7 @@ import pyoxigraph as ox
 
 from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import loading
-from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.case import FILES, Case
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.schedule import Schedule
@@ -654,7 +654,7 @@ class Service:
     def put_knowledge(self, files: Mapping[str, Any]) -> dict[str, Any]:
         """Validate the seven files and make them the system knowledge (nothing is stored
         when any violation is found). The plan and the execution of the old case go."""
-        unknown = sorted(set(files) - set(_FILE_NAMES))
+        unknown = sorted(set(files) - set(FILES))
         if unknown:
             raise InvalidInput(
                 Violation(name, "/", "known-file", f"{name!r} is not one of the seven files.")
@@ -667,9 +667,7 @@ class Service:
         folder = self.config.examples_dir
         if not folder.is_dir():
             return []
-        return sorted(
-            d.name for d in folder.iterdir() if all((d / f).is_file() for f in _FILE_NAMES)
-        )
+        return sorted(d.name for d in folder.iterdir() if all((d / f).is_file() for f in FILES))
 
     def load_example(self, name: str) -> dict[str, Any]:
         if name not in self.examples():
@@ -1211,17 +1209,6 @@ class Service:
         )
         found = [r["assembly"].value for r in rows if r["order"].value in wanted]
         return sorted(found, key=lambda a: (len(a), a))
-
-
-_FILE_NAMES = (
-    "shop_floor.json",
-    "part_type.json",
-    "assembly_type.json",
-    "assembly_equipment_type.json",
-    "station_type.json",
-    "assembly_equipment.json",
-    "customer_order.json",
-)
 
 
 def knowledge_summary(case: Case) -> dict[str, Any]:

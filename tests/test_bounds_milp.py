@@ -49,7 +49,7 @@ def test_every_bound_is_below_the_hand_schedule_and_the_optimum() -> None:
     report = lower_bound(PlanningProblem.from_case(small_case()))
     assert report.value == max(report.parts.values())
     assert set(report.parts) == {"release", "chain", "work", "equipment-limited",
-                                 "assignment-lp"}  # fmt: skip
+                                 "scarce-equipment", "assignment-lp"}  # fmt: skip
     for name, value in report.parts.items():
         assert 0 < value <= SMALL_OPTIMUM + 1e-6, name
     assert report.value <= valid_schedule().makespan_s
@@ -158,3 +158,23 @@ def test_cpsat_reaches_the_milp_optimum_on_the_reproducers(name: str) -> None:
     report = lower_bound(PlanningProblem.from_case(case))
     for part, value in report.parts.items():
         assert value <= optimum.makespan_s + 1e-6, part
+
+
+def test_scarce_equipment_serialises_the_first_operations_of_h7() -> None:
+    # h7: both A_3 pumps start with an operation only STATION_TYPE_2 offers, and every
+    # station of that type needs the only unit of one equipment type: one machine. One
+    # of the two first operations (1173.4 s each) waits for the other, and the rest of
+    # its pump (38797.6 s of shortest work) follows: 575.3 + 2 x 1173.4 + 38797.6 s.
+    from lmas_kg.generator import cases, generate
+
+    case = generate.generate(cases.benchmark_case("h7").params(), 0, name="h7")
+    report = lower_bound(PlanningProblem.from_case(case), use_lp=False)
+    assert report.parts["scarce-equipment"] == pytest.approx(41719.7, abs=0.1)
+    assert report.parts["scarce-equipment"] > report.parts["chain"] + 1000.0
+
+
+def test_scarce_equipment_stays_below_the_optimum_of_p_and_q(small_optimum: Schedule) -> None:
+    # ST1 and ST3 both need the only robot: their operations form one machine
+    report = lower_bound(PlanningProblem.from_case(small_case()), use_lp=False)
+    assert report.parts["scarce-equipment"] >= report.parts["chain"]
+    assert report.parts["scarce-equipment"] <= small_optimum.makespan_s + 1e-6

@@ -18,6 +18,14 @@ Every part is a bound on its own; `lower_bound` returns their maximum and each p
 * `equipment-limited`: a station type needing k units of a type with n units has at most
   floor(n / k) instances at once; operations only it can do need its ready time plus
   their work spread over those instances.
+* `scarce-equipment`: per equipment type e, the stations needing e coexist at most
+  m = floor(n_e / least need) at a time (m = 1: they form one machine), so the operations
+  that only such stations can do are processed at most m at a time; any subset of them
+  whose heads (earliest starts, from the assembly's start and its ancestors' shortest
+  work) are >= h and tails (its descendants' shortest work) >= t is processed inside
+  [h, C - t]: C >= h + t + work / m. On one machine (m = 1, from scratch), every further
+  station of those types that the subset needs (at least the largest set of its
+  operations with pairwise disjoint station types) sets up inside [h, C - t] too.
 * `assignment-lp`: a linear programme (operations fractionally assigned to station
   types) that combines all of this: chains and tails per operation with its station
   type's ready time, per equipment type the unit time that stations of each type hold
@@ -65,6 +73,7 @@ def lower_bound(
         "chain": b.chain_bound(),
         "work": b.work_bound(),
         "equipment-limited": b.equipment_limited_bound(),
+        "scarce-equipment": b.scarce_equipment_bound(),
     }
     if use_lp and b.open_ops:
         parts["assignment-lp"] = b.assignment_lp_bound(max(parts.values()), time_limit_s)
@@ -120,6 +129,18 @@ def min_cover(option_sets: list[set[str]], weight: dict[str, float]) -> float:
     res = _solve(m)
     bound = res.best_objective_bound
     return 0.0 if bound is None or not math.isfinite(bound) else max(0.0, bound - 1e-6)
+
+
+def _packing(option_sets: list[set[str]]) -> int:
+    """The size of a greedy family of pairwise disjoint sets: at most the fewest station
+    types covering all the sets (each type covers at most one set of the family)."""
+    used: set[str] = set()
+    n = 0
+    for s in sorted(option_sets, key=len):
+        if not (s & used):
+            used |= s
+            n += 1
+    return n
 
 
 # ------------------------------------------------------------------------ bounds
@@ -299,6 +320,53 @@ class _Bounds:
             if only and m > 0:
                 work = sum(self.p_min(o) for o in only)
                 best = max(best, self.ready[kid] + work / m)
+        return best
+
+    def heads_tails(self) -> dict[str, tuple[float, float]]:
+        """Per open operation: earliest start (head) and the least work after it (tail)."""
+        out: dict[str, tuple[float, float]] = {}
+        for a, ops in self.assembly_ops().items():
+            asm = self.p.assembly_by_id[a]
+            by_id = {o.id: o for o in ops}
+            start = self.assembly_start(a, ops)
+            for o in ops:
+                before = sum(self.p_min(by_id[x]) for x in asm.ancestors[o.id] if x in by_id)
+                after = sum(self.p_min(by_id[x]) for x in asm.descendants[o.id] if x in by_id)
+                out[o.id] = (max(self.est(o), start + before), after)
+        return out
+
+    def scarce_equipment_bound(self) -> float:
+        if not self.open_ops:
+            return 0.0
+        ht = self.heads_tails()
+        best = 0.0
+        etypes = sorted({e for kind in self.kinds.values() for e, _ in kind.needs})
+        for e in etypes:
+            need = {k: n for k, kind in self.kinds.items() for t, n in kind.needs if t == e}
+            m = min(self.slots, self.p.unit_count.get(e, 0) // min(need.values()))
+            if m <= 0:
+                continue
+            ops = [
+                o
+                for o in self.open_ops
+                if self.options(o) and all(k in need for k, _ in self.options(o))
+            ]
+            if not ops:
+                continue
+            heads = sorted({ht[o.id][0] for o in ops})
+            tails = sorted({ht[o.id][1] for o in ops})
+            least_setup = min(self.kinds[k].setup_s for o in ops for k, _ in self.options(o))
+            for h in heads:
+                for t in tails:
+                    sub = [o for o in ops if ht[o.id][0] >= h and ht[o.id][1] >= t]
+                    if not sub:
+                        break
+                    value = h + t + sum(self.p_min(o) for o in sub) / m
+                    if m == 1 and self.state.is_empty:
+                        value += (_packing([{k for k, _ in self.options(o)} for o in sub]) - 1) * (
+                            least_setup
+                        )
+                    best = max(best, value)
         return best
 
     # the assignment LP -------------------------------------------------------

@@ -18,18 +18,11 @@ from pathlib import Path
 import httpx
 import pytest
 
+from lmas_kg.knowledge.case import FILES
+
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures"
 TINY = FIXTURES / "execution_tiny"
-FILES = (
-    "shop_floor.json",
-    "part_type.json",
-    "assembly_type.json",
-    "assembly_equipment_type.json",
-    "station_type.json",
-    "assembly_equipment.json",
-    "customer_order.json",
-)
 
 
 def free_port() -> int:

@@ -1,0 +1,19 @@
+"""The service's settings that the domain needs (the API adds its own)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lmas_kg.sparql_endpoint import EndpointConfig
+
+EXAMPLES_DIR = Path(__file__).resolve().parents[2] / "examples"
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    plan_time_limit_s: float = 30.0  # the most a planning job may take (the case may ask less)
+    plan_threads: int = 2
+    default_speed: float = 60.0  # simulated seconds per wall second for a paced start
+    examples_dir: Path = EXAMPLES_DIR
+    sparql: EndpointConfig = field(default_factory=EndpointConfig)

@@ -83,10 +83,9 @@ NOTES = [
     "charged before the spare is called); its prediction of REORGANIZATION is the "
     "re-plan's makespan, which the execution then follows. AUTO can beat the fixed "
     "REORGANIZATION because the two re-plans are separate CP-SAT runs on shared cores.",
-    "- `transport-*` in the checker column: a sub-assembly had already been carried to the "
-    "failing station; the planner's state knows an assembly's place only from its frozen "
-    "operations, so the re-plan carries it on from that station's cell, a detour the "
-    "schedule JSON cannot express (no operation is lost).",
+    "- A sub-assembly already carried to the failing station leaves from there after a "
+    "REORGANIZATION: the executed record holds the detour as a chain of transport legs, "
+    "which the checker verifies leg by leg (rule `transport-chain`).",
     "",
 ]
 

@@ -186,6 +186,23 @@ def _replace_unit(s: Schedule, st_id: str, old: str, new: str, mv: PlannedMove) 
     ] + [mv]
 
 
+def _legs(s: Schedule, index: int, legs: list[tuple], unit: str = "T_1") -> None:
+    """Replace transport `index` by legs (from, to, start), each taking its distance / 1 m/s
+    (cells of 5 m, so 5 s a cell); a leg may name its own transporter as a fourth item."""
+    asm = s.transports.pop(index).assembly
+    for leg in legs:
+        (fr, to, start), who = leg[:3], leg[3] if len(leg) > 3 else unit
+        dist = 5.0 * (abs(fr[0] - to[0]) + abs(fr[1] - to[1]))
+        s.transports.insert(index, PlannedTransport(asm, who, fr, to, start, start + dist))
+        index += 1
+
+
+def _second_transporter(f: Files) -> None:
+    f["assembly_equipment.json"].append(
+        {"id": "T_2", "equipment_type": "TRANSPORTER", "location": [0, 0]}
+    )
+
+
 def _set(obj, **values) -> Callable[[], None]:
     def apply() -> None:
         for k, v in values.items():
@@ -280,6 +297,8 @@ MUTATIONS: list[tuple[str, str, Mutation]] = [
      lambda f, s: _times(s.transports[0], 185.0, 205.0)),
     ("transporter-empty-travel", "T_1 picks AH-1 up at A before it can be back there",
      lambda f, s: _times(s.transports[2], 235.0, 255.0)),
+    ("transport-chain", "AH-1's second leg does not leave from where the first one ended",
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), ((1, 0), B, 260.0)])),
 ]  # fmt: skip
 
 
@@ -315,6 +334,55 @@ def test_spares_may_be_allowed_after_a_failure() -> None:
     schedule = valid_schedule()
     _replace_unit(schedule, "S3", "rt2_1", "rt2_S1", PlannedMove("rt2_S1", "S3", R, B, 310, 320))
     assert check_schedule(small_case(), schedule, allow_spares=True) == []
+
+
+# Chains of legs between two consecutive operations of an assembly (module doc of the
+# checker): AH-1 goes from Y2 at A (ends 235) to Y3 at B (starts 470) and T_1 is free at
+# A from 240; AH-0 waits at B between X3 (ends 260) and X4 (starts 390), same cell.
+CHAINS: list[tuple[str, set[str], Mutation]] = [
+    ("two legs A -> R -> B", set(),
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), (R, B, 250.0)])),
+    ("two legs with a wait at R", set(),
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), (R, B, 300.0)])),
+    ("three legs A -> B -> A -> B", set(),
+     lambda f, s: _legs(s, 2, [(A, B, 240.0), (B, A, 260.0), (A, B, 280.0)])),
+    ("round trip B -> A -> B inside a cell", set(),
+     lambda f, s: s.transports.extend([PlannedTransport("AH-0", "T_1", B, A, 260.0, 280.0),
+                                       PlannedTransport("AH-0", "T_1", A, B, 280.0, 300.0)])),
+    ("a gap: the second leg leaves from [1, 0]", {"transport-chain"},
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), ((1, 0), B, 260.0)])),
+    ("wrong order: R -> B before A -> R", {"transport-cells", "transport-chain"},
+     lambda f, s: _legs(s, 2, [(R, B, 240.0), (A, R, 300.0)])),
+    ("overlapping legs (two transporters)", {"transport-chain"},
+     lambda f, s: (_second_transporter(f),
+                   _legs(s, 2, [(A, R, 240.0), (R, B, 245.0, "T_2")]))),
+    ("the chain does not reach B", {"transport-cells"},
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), (R, A, 250.0)])),
+    ("the chain leaves from B", {"transport-cells"},
+     lambda f, s: _legs(s, 2, [(B, R, 240.0), (R, B, 250.0)])),
+    ("the last leg ends after Y3 starts", {"transport-window"},
+     lambda f, s: _legs(s, 2, [(A, R, 240.0), (R, B, 465.0)])),
+    ("a leg too slow", {"transport-duration"},
+     lambda f, s: (_legs(s, 2, [(A, R, 240.0), (R, B, 250.0)]),
+                   _times(s.transports[2], 240.0, 245.0))),
+    ("a leg by a transporter still elsewhere", {"transporter-empty-travel"},
+     lambda f, s: _legs(s, 2, [(A, R, 236.0), (R, B, 246.0)])),
+    ("a round trip that does not come back", {"transport-cells"},
+     lambda f, s: s.transports.extend([PlannedTransport("AH-0", "T_1", B, A, 260.0, 280.0),
+                                       PlannedTransport("AH-0", "T_1", A, R, 280.0, 290.0)])),
+    ("a lone trip away inside a cell", {"transport-extra"},
+     lambda f, s: s.transports.append(PlannedTransport("AH-0", "T_1", B, A, 260.0, 280.0))),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("expected", "mutation"),
+    [pytest.param(rules, m, id=what) for what, rules, m in CHAINS],
+)
+def test_chains_of_legs(expected: set[str], mutation: Mutation) -> None:
+    files, schedule = small_case_files(), valid_schedule()
+    mutation(files, schedule)
+    assert _rules(files, schedule) == expected
 
 
 def test_violations_name_rule_subject_and_reason() -> None:

@@ -142,6 +142,30 @@ def test_reorganization_replans_from_the_state_without_the_failed_unit(case_dir)
     assert rec.executed_completion_s == pytest.approx(rec.schedule.makespan_s, abs=1e-6)
 
 
+def test_a_sub_assembly_carried_to_the_failing_station_leaves_from_there(case_dir):
+    # AH-0 is carried SH_1 [1, 1] -> SH_2 [2, 2] over [270, 280]; rt1_2 of SH_2 fails at 275,
+    # before X_3 starts there. The re-plan puts X_3 elsewhere: the record keeps the executed
+    # leg to [2, 2] and carries AH-0 on from there (a chain of legs, planning/checker.py).
+    store, case, rec = run(case_dir, "rt1_2@t=275:REORGANIZATION")
+    audit(store, case, rec)  # the chain passes the checker, spares allowed
+    (d,) = rec.disruptions
+    assert d["strategy"] == "REORGANIZATION"
+    ops = {o.id: o for o in rec.executed.operations}
+    stations = {s.id: s for s in rec.executed.stations}
+    x2, x3 = ops["AH-0-OP-X_2"], ops["AH-0-OP-X_3"]
+    assert x3.station != "SH_2" and stations[x3.station].cell != (2, 2)
+    legs = sorted(
+        (t for t in rec.executed.transports if t.assembly == "AH-0"), key=lambda t: t.start_s
+    )
+    assert [(tuple(t.from_cell), tuple(t.to_cell)) for t in legs] == [
+        ((1, 1), (2, 2)),
+        ((2, 2), tuple(stations[x3.station].cell)),
+    ]
+    assert (legs[0].start_s, legs[0].end_s) == (270.0, 280.0)  # executed before the failure
+    assert x2.end_s <= legs[0].start_s and legs[0].end_s <= legs[1].start_s
+    assert legs[1].end_s <= x3.start_s + 1e-6
+
+
 def test_no_spare_falls_back_to_reorganization(case_dir):
     store, case, rec = run(case_dir, "rt2_1@AH-0-OP-X_1:LOCAL_FIX")
     audit(store, case, rec)

@@ -203,17 +203,29 @@ def state_from_schedule(
 
 
 def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:
-    """A sub-assembly carried to a station that then failed waits at that station's cell,
+    """A sub-assembly carried to a station that then failed waits at that station's cell B,
     but the planner (which knows an assembly's place only from its frozen operations)
-    plans it from its last station: its first new transport starts where it really is."""
+    plans it from its last station's cell A. Write the detour as legs: the executed
+    A -> B stays, and the planner's first new transport of the assembly (A -> C) becomes a
+    leg B -> C (or is dropped when the next operation is at B); when the next operation is
+    back at A (no planned transport) a leg B -> A is added. A leg is given to a transporter
+    that can reach B empty after the sub-assembly arrived and deliver it before the next
+    operation starts without delaying its other trips, the planner's own first (then the
+    earliest delivery); the checker accepts such a chain of legs (planning/checker.py)."""
     stranded = getattr(state, "stranded", {})
     if not stranded:
         return schedule
     out = copy.deepcopy(schedule)
     speed = {u.id: 1.0 for u in case.equipment}
-    types = {e.id: e.speed_m_s for e in case.equipment_types}
+    types = {e.id: e for e in case.equipment_types}
     for u in case.equipment:
-        speed[u.id] = types.get(u.equipment_type) or 1.0
+        et = types.get(u.equipment_type)
+        speed[u.id] = (et.speed_m_s if et is not None else None) or 1.0
+    carriers = [
+        u
+        for u in case.equipment
+        if (et := types.get(u.equipment_type)) is not None and et.is_transporter
+    ]
     cell_of_station = {s.id: tuple(s.cell) for s in out.stations}
     hist = {(t.assembly, t.start_s) for t in (state.history.transports or [])}
     for asm, (cell, free_at, transporter) in stranded.items():
@@ -230,27 +242,62 @@ def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) ->
             key=lambda t: t.start_s,
             default=None,
         )
-        if tr is not None and tr.end_s <= nxt.start_s + 1e-9:
-            if tuple(tr.to_cell) == cell:
-                out.transports.remove(tr)
-            else:
-                tr.from_cell = cell
-                dist = case.shop_floor.distance_m(cell, tuple(tr.to_cell))
-                tr.end_s = tr.start_s + dist / speed.get(tr.transporter, 1.0)
-        elif target != cell:
+        planned = tr if tr is not None and tr.end_s <= nxt.start_s + 1e-9 else None
+        if planned is not None:
+            out.transports.remove(planned)
+        if target == cell:
+            continue
+        earliest = max(free_at, state.now_s)
+        prefer = planned.transporter if planned is not None else transporter
+        leg = _free_leg(case, out, carriers, speed, cell, target, earliest, nxt.start_s, prefer)
+        if leg is None:  # no transporter fits: the best effort of old, a rule may fire
+            who = prefer
+            start = max(earliest, planned.start_s if planned is not None else earliest)
             dist = case.shop_floor.distance_m(cell, target)
-            start = max(free_at, state.now_s)
-            out.transports.append(
-                PlannedTransport(
-                    asm,
-                    transporter,
-                    cell,
-                    target,
-                    start,
-                    start + dist / speed.get(transporter, 1.0),
-                )
-            )
+            leg = (who, start, start + dist / speed.get(who, 1.0))
+        who, start, end = leg
+        out.transports.append(PlannedTransport(asm, who, cell, target, start, end))
     return out
+
+
+def _free_leg(
+    case: Case,
+    schedule: Schedule,
+    carriers: list,
+    speed: dict[str, float],
+    src: tuple,
+    dst: tuple,
+    earliest: float,
+    deadline: float,
+    prefer: str | None,
+) -> tuple[str, float, float] | None:
+    """(transporter, start, end) of a leg src -> dst starting no earlier than `earliest` and
+    ending by `deadline`, in a gap of a transporter's trips that its empty travel allows."""
+    dist = case.shop_floor.distance_m
+    best: tuple | None = None
+    for u in carriers:
+        v = speed.get(u.id, 1.0)
+        trips = sorted(
+            (t for t in schedule.transports if t.transporter == u.id),
+            key=lambda t: (t.start_s, t.end_s),
+        )
+        place, free = tuple(u.location), 0.0
+        for i in range(len(trips) + 1):
+            start = max(earliest, free + dist(place, src) / v)
+            end = start + dist(src, dst) / v
+            nxt = trips[i] if i < len(trips) else None
+            fits = end <= deadline + 1e-9 and (
+                nxt is None or end + dist(dst, tuple(nxt.from_cell)) / v <= nxt.start_s + 1e-9
+            )
+            if fits:
+                key = (u.id != prefer, end)
+                if best is None or key < best[0]:
+                    best = (key, (u.id, start, end))
+                break
+            if nxt is None:
+                break
+            place, free = tuple(nxt.to_cell), nxt.end_s
+    return None if best is None else best[1]
 
 
 def shifted(schedule: Schedule, state: PlanningState, charge_s: float) -> Schedule:

@@ -23,6 +23,18 @@ Interpretations the rules leave open, decided here once:
 * A transport is needed exactly when two operations of an assembly that follow each other
   in time are on stations at different cells. Its duration is checked against the distance
   between those cells. A transporter's empty travel is checked along its recorded cells.
+* A change of cell may also be carried by a *chain of legs* (a detour, e.g. a sub-assembly
+  already carried to a station that then failed, and carried on from there after a
+  re-plan): the transports of the assembly that start within `[first end, next start]`,
+  in time order. The first leg leaves from the first operation's cell, each next leg from
+  the previous leg's `to_cell` and no earlier than its end (else `transport-chain`), the
+  last ends at the next operation's cell (else `transport-cells`); every leg lies in the
+  window (`transport-window`), takes its own distance / speed (`transport-duration`), and
+  obeys the transporter rules as any transport. Waiting between legs is allowed. A single
+  direct transport stays the normal case. Two consecutive operations in one cell need no
+  transport, but a round trip (at least two legs, A -> B -> A) is accepted as a chain that
+  ends at the right cell; a lone transport there is `transport-extra`, as is any transport
+  outside every window.
 * Spare equipment types are not used in a plan (a spare in a station counts as the type it
   replaces for the equipment-count rule, and is reported as `spare-used`), unless
   `allow_spares=True` (plans made after a failure).
@@ -94,6 +106,7 @@ RULES: dict[str, str] = {
     "transport-cells": "a transport goes from the first station's cell to the next's (rule 5)",
     "transport-duration": "a transport takes distance / transporter speed (rule 5)",
     "transport-window": "a transport lies between the two operations' end and start (rule 5)",
+    "transport-chain": "each leg of a chain leaves from the previous one's cell, after it (5)",
     "transporter-kind": "only transporter equipment carries sub-assemblies (rule 5, SA07)",
     "transporter-overlap": "a transporter carries one sub-assembly at a time (rule 5)",
     "transporter-empty-travel": "a transporter travels empty to each pick-up (rule 5)",
@@ -633,9 +646,125 @@ def _transport_name(tr: PlannedTransport) -> str:
     return f"{tr.assembly} {list(tr.from_cell)}->{list(tr.to_cell)} at {tr.start_s:g}"
 
 
+def _gaps(ctx: _Context) -> list[tuple[_Op, _Op]]:
+    """Every pair of consecutive operations of an assembly, both on known stations."""
+    out = []
+    for ops in ctx.ops_by_assembly().values():
+        for a, b in pairwise(ops):
+            if a.station is not None and b.station is not None:
+                out.append((a, b))
+    return out
+
+
+def _chains(
+    ctx: _Context, legs: list[_Leg], pairs: dict[int, int], unpaired: list[int]
+) -> tuple[dict[int, list[int]], dict[tuple[str, str], list[int]], list[int]]:
+    """Extend the matching to chains of legs (see the module doc).
+
+    Each transport left unpaired goes to the first gap between two consecutive operations
+    of its assembly whose window `[first end, next start]` holds its start. A needed leg
+    with such extra transports becomes a chain (its paired transport and the extras, in time
+    order); a same-cell gap with at least two transports becomes a round-trip chain; a lone
+    transport in a same-cell gap stays extra. Returns {leg: chain}, {(before, after) op id
+    of a same-cell gap: chain} and the transports still unpaired.
+    """
+    transports = ctx.schedule.transports
+    leg_of = {(leg.before.record.id, leg.after.record.id): li for li, leg in enumerate(legs)}
+    extras: dict[tuple[str, str], list[int]] = defaultdict(list)
+    left: list[int] = []
+    gaps = _gaps(ctx)
+    for ti in unpaired:
+        tr = transports[ti]
+        home = next(
+            (
+                (a.record.id, b.record.id)
+                for a, b in gaps
+                if a.assembly.id == tr.assembly
+                and not ctx.before(tr.start_s, a.end)
+                and not ctx.before(b.start, tr.start_s)
+            ),
+            None,
+        )
+        if home is None:
+            left.append(ti)
+        else:
+            extras[home].append(ti)
+    leg_chains: dict[int, list[int]] = {}
+    trips: dict[tuple[str, str], list[int]] = {}
+    for key, tis in extras.items():
+        li = leg_of.get(key)
+        if li is not None and li in pairs:
+            leg_chains[li] = [pairs[li], *tis]
+        elif li is None and len(tis) >= 2:
+            trips[key] = tis
+        else:
+            left.extend(tis)
+    order = lambda ti: (transports[ti].start_s, transports[ti].end_s)  # noqa: E731
+    for chain in [*leg_chains.values(), *trips.values()]:
+        chain.sort(key=order)
+    return leg_chains, trips, sorted(left)
+
+
+def _check_chain(
+    ctx: _Context, before: _Op, after: _Op, chain: list[int], window: bool
+) -> Iterator[ScheduleViolation]:
+    """The rules of one chain of legs from `before`'s cell to `after`'s (module doc)."""
+    transports = ctx.schedule.transports
+    assert before.station is not None and after.station is not None
+    src, dst = before.station.cell, after.station.cell
+    first, last = transports[chain[0]], transports[chain[-1]]
+    if tuple(first.from_cell) != src:
+        yield _v(
+            "transport-cells",
+            _transport_name(first),
+            f"the first leg must leave from {list(src)}, where {before.record.id} is",
+        )
+    for prev_i, next_i in pairwise(chain):
+        p, n = transports[prev_i], transports[next_i]
+        if tuple(n.from_cell) != tuple(p.to_cell):
+            yield _v(
+                "transport-chain",
+                _transport_name(n),
+                f"does not continue from {list(p.to_cell)}, where {_transport_name(p)} "
+                "left the sub-assembly",
+            )
+        if ctx.before(n.start_s, p.end_s):
+            yield _v(
+                "transport-chain",
+                _transport_name(n),
+                f"starts at {_t(n.start_s)}, before {_transport_name(p)} ends at {_t(p.end_s)}",
+            )
+    if tuple(last.to_cell) != dst:
+        yield _v(
+            "transport-cells",
+            _transport_name(last),
+            f"the last leg must end at {list(dst)}, where {after.record.id} is",
+        )
+    for ti in chain:
+        tr = transports[ti]
+        if window and (ctx.before(tr.start_s, before.end) or ctx.before(after.start, tr.end_s)):
+            yield _v(
+                "transport-window",
+                _transport_name(tr),
+                f"[{tr.start_s:g}, {tr.end_s:g}] is not within "
+                f"[{before.end:g}, {after.start:g}] between "
+                f"{before.record.id} and {after.record.id}",
+            )
+        unit = _transporter(ctx, tr)
+        if unit is not None:
+            need = ctx.travel_s(tuple(tr.from_cell), tuple(tr.to_cell), ctx.unit_speed(unit) or 1.0)
+            if ctx.differ(tr.end_s - tr.start_s, need):
+                yield _v(
+                    "transport-duration",
+                    _transport_name(tr),
+                    f"takes {_t(tr.end_s - tr.start_s)}, {unit.id} needs {_t(need)}",
+                )
+
+
 def check_transports(ctx: _Context) -> Iterator[ScheduleViolation]:
     legs, overlapping = ctx.legs()
     pairs, unpaired = _match_transports(ctx, legs)
+    leg_chains, trips, unpaired = _chains(ctx, legs, pairs, unpaired)
     for li, leg in enumerate(legs):
         if li not in pairs:
             yield _v(
@@ -644,6 +773,11 @@ def check_transports(ctx: _Context) -> Iterator[ScheduleViolation]:
                 f"{leg.before.record.id} at "
                 f"{list(leg.from_cell)} -> {leg.after.record.id} at {list(leg.to_cell)} "
                 "has no transport",
+            )
+            continue
+        if li in leg_chains:
+            yield from _check_chain(
+                ctx, leg.before, leg.after, leg_chains[li], li not in overlapping
             )
             continue
         tr = ctx.schedule.transports[pairs[li]]
@@ -673,6 +807,10 @@ def check_transports(ctx: _Context) -> Iterator[ScheduleViolation]:
                     name,
                     f"takes {_t(tr.end_s - tr.start_s)}, {unit.id} needs {_t(need)}",
                 )
+    if trips:
+        ops = {op.record.id: op for op in ctx.ops}
+        for (before_id, after_id), chain in trips.items():
+            yield from _check_chain(ctx, ops[before_id], ops[after_id], chain, True)
     for ti in unpaired:
         tr = ctx.schedule.transports[ti]
         yield _v("transport-extra", _transport_name(tr), "no change of cell needs it")

@@ -34,6 +34,7 @@ from lmas_kg.planning.problem import (
     TICKS_PER_S,
     Operation,
     PlanningProblem,
+    PlanningState,
     seconds,
     ticks,
 )
@@ -181,6 +182,38 @@ class _GStation:
     units: list[str] = field(default_factory=list)
 
 
+def _add_kept_stations(
+    stations: list[_GStation],
+    state: PlanningState,
+    frozen: dict,
+    inst: Instance,
+    unit_type: dict[str, str],
+) -> dict[str, int]:
+    """Append the stations a state keeps (formed or forming) to `stations`, as the greedy
+    schedulers see them; return each kept station's index by its id."""
+    sid_of: dict[str, int] = {}
+    for fs in state.stations.values():
+        sid_of[fs.id] = len(stations)
+        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
+        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
+        g = _GStation(
+            fs.station_type,
+            fs.cell,
+            ticks(fs.setup_start_s, up=False),
+            ticks(fs.ready_s),
+            free_at,
+            accepts=fs.accepts_new_work and fs.dissolve_s is None,
+            frozen_id=fs.id,
+            units=[u for u in fs.equipment if u in unit_type],
+        )
+        if fs.dissolve_s is not None:
+            g.dissolve = ticks(fs.dissolve_s)
+        elif not fs.accepts_new_work:
+            g.dissolve = free_at
+        stations.append(g)
+    return sid_of
+
+
 def greedy(
     inst: Instance,
     rng: random.Random | None = None,
@@ -201,27 +234,8 @@ def greedy(
     unit_type = {u.id: u.equipment_type for u in prob.units}
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
-    sid_of: dict[str, int] = {}
-    for fs in state.stations.values():
-        idx = len(stations)
-        sid_of[fs.id] = idx
-        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
-        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
-        g = _GStation(
-            fs.station_type,
-            fs.cell,
-            ticks(fs.setup_start_s, up=False),
-            ticks(fs.ready_s),
-            free_at,
-            accepts=fs.accepts_new_work and fs.dissolve_s is None,
-            frozen_id=fs.id,
-            units=[u for u in fs.equipment if u in unit_type],
-        )
-        if fs.dissolve_s is not None:
-            g.dissolve = ticks(fs.dissolve_s)
-        elif not fs.accepts_new_work:
-            g.dissolve = free_at
-        stations.append(g)
+    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
+    for idx, g in enumerate(stations):
         for u in g.units:
             if g.dissolve is None:
                 unit_holder[u] = idx
@@ -468,30 +482,11 @@ def greedy_exact(
             trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
         return trip_cache[k]
 
-    sid_of: dict[str, int] = {}
-    for fs in state.stations.values():
-        idx = len(stations)
-        sid_of[fs.id] = idx
-        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
-        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
-        g = _GStation(
-            fs.station_type,
-            fs.cell,
-            ticks(fs.setup_start_s, up=False),
-            ticks(fs.ready_s),
-            free_at,
-            accepts=fs.accepts_new_work and fs.dissolve_s is None,
-            frozen_id=fs.id,
-            units=[u for u in fs.equipment if u in unit_type],
-        )
-        if fs.dissolve_s is not None:
-            g.dissolve = ticks(fs.dissolve_s)
-        elif not fs.accepts_new_work:
-            g.dissolve = free_at
-        stations.append(g)
+    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
+    for idx, g in enumerate(stations):
         for u in g.units:
             unit_seq[u].append(idx)
-            unit_pos[u] = fs.cell
+            unit_pos[u] = g.cell
             if g.dissolve is None:
                 unit_holder[u] = idx
             else:

@@ -31,18 +31,11 @@ from typing import Any
 
 import httpx
 
+from lmas_kg.knowledge.case import FILES
+
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "tests" / "fixtures" / "execution_tiny"
 OUT = ROOT / "bench" / "results" / "reliability.md"
-FILES = (
-    "shop_floor.json",
-    "part_type.json",
-    "assembly_type.json",
-    "assembly_equipment_type.json",
-    "station_type.json",
-    "assembly_equipment.json",
-    "customer_order.json",
-)
 SPARQL_QUERIES = (
     # the holons' states (the execution graph)
     "PREFIX hol: <https://w3id.org/lmas-kg/hollonto#> "

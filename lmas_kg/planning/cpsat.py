@@ -182,6 +182,19 @@ class _GStation:
     units: list[str] = field(default_factory=list)
 
 
+def _pick_candidate(
+    cands: list, window: int, remaining: dict[str, int], noise: float, rng: random.Random | None
+) -> tuple:
+    """Giffler-Thompson choice: among the candidates that can start before the earliest
+    completion (plus `window`), the one whose assembly has the most work left (randomised by
+    `noise` when an `rng` is given)."""
+    t_star = min(b[0][0] for b, _ in cands) + window
+    conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
+    if noise and rng is not None:
+        return max(conflict, key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()))
+    return max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+
+
 def _add_kept_stations(
     stations: list[_GStation],
     state: PlanningState,
@@ -389,15 +402,7 @@ def greedy(
                 cands.append((best, op))
         if not cands:
             return None
-        t_star = min(b[0][0] for b, _ in cands) + window
-        conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
-        if noise and rng is not None:
-            (best, op) = max(
-                conflict,
-                key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()),
-            )
-        else:
-            (best, op) = max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
         (_, est), choice = best
         kind_p = None
         if choice[0] == "old":
@@ -628,15 +633,7 @@ def greedy_exact(
                 cands.append((best, op))
         if not cands:
             return None
-        t_star = min(b[0][0] for b, _ in cands) + window
-        conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
-        if noise and rng is not None:
-            (best, op) = max(
-                conflict,
-                key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()),
-            )
-        else:
-            (best, op) = max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
         choice = best[1]
         if choice[0] == "old":
             i = choice[1]

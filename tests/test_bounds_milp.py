@@ -49,7 +49,8 @@ def test_every_bound_is_below_the_hand_schedule_and_the_optimum() -> None:
     report = lower_bound(PlanningProblem.from_case(small_case()))
     assert report.value == max(report.parts.values())
     assert set(report.parts) == {"release", "chain", "work", "equipment-limited",
-                                 "scarce-equipment", "assignment-lp"}  # fmt: skip
+                                 "scarce-equipment", "assignment-lp",
+                                 "station-sharing"}  # fmt: skip
     for name, value in report.parts.items():
         assert 0 < value <= SMALL_OPTIMUM + 1e-6, name
     assert report.value <= valid_schedule().makespan_s

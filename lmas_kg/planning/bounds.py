@@ -31,6 +31,10 @@ Every part is a bound on its own; `lower_bound` returns their maximum and each p
   type's ready time, per equipment type the unit time that stations of each type hold
   (setup and work, times units needed) against that type's units' time from their
   earliest arrival to C, per station type its instance limit, and the L cells/slots.
+* `station-sharing` (`sharing_bound.py`): the setups of every station that the
+  operations' time windows force, not of one set cover: for a trial makespan, stations
+  are paths of operations that fit one after the other in their windows; an LP with
+  cuts refutes makespans whose stations cannot fit the L slots and the units' time.
 
 Formation: a station type's earliest setup start at a cell is when its last needed unit
 can arrive there (the n-th nearest unit of each needed type, for n units needed); its
@@ -48,6 +52,7 @@ from pyomo.contrib.appsi.base import Results
 from pyomo.contrib.appsi.solvers import Highs
 
 from lmas_kg.planning.problem import Operation, PlanningProblem, StationKind
+from lmas_kg.planning.sharing_bound import station_sharing_bound
 
 
 @dataclass(frozen=True)
@@ -65,8 +70,12 @@ def lower_bound(
     use_lp: bool = True,
     time_limit_s: float = 20.0,
     mip_time_s: float = 0.0,
+    ceiling_s: float | None = None,
 ) -> BoundReport:
-    """The best lower bound on the makespan, and every part it is the maximum of."""
+    """The best lower bound on the makespan, and every part it is the maximum of.
+
+    `ceiling_s` (a known makespan, e.g. the first plan's) caps the bisection of the
+    `station-sharing` part; without it the part searches up to 1.25 x the other parts."""
     b = _Bounds(problem)
     parts = {
         "release": b.release_bound(),
@@ -81,6 +90,10 @@ def lower_bound(
             parts["assignment-mip"] = b.assignment_lp_bound(
                 max(parts.values()), min(time_limit_s, mip_time_s), integer_types=True
             )
+    if use_lp and b.open_ops:
+        floor = max(parts.values())
+        ceiling = ceiling_s if ceiling_s is not None else 1.25 * floor
+        parts["station-sharing"] = station_sharing_bound(b, floor, ceiling, 0.5 * time_limit_s)
     return BoundReport(max(parts.values()), parts)
 
 

@@ -17,7 +17,7 @@ import logging
 import time
 
 from lmas_kg.knowledge.case import Case
-from lmas_kg.planning import cpsat
+from lmas_kg.planning import bounds, cpsat
 from lmas_kg.planning.problem import PlanningProblem, PlanningState, seconds
 from lmas_kg.planning.progress import ProgressCallback, ProgressTracker
 from lmas_kg.planning.schedule import Schedule
@@ -28,26 +28,20 @@ SOLVER_NAME = "ortools-cpsat"
 
 
 def lower_bound_s(
-    problem: PlanningProblem, time_limit_s: float = 10.0
+    problem: PlanningProblem, time_limit_s: float = 10.0, incumbent_s: float | None = None
 ) -> tuple[float, dict[str, float]]:
     """The best proven lower bound (seconds) and each source's value.
 
     Sources: the chain/work bound of `cpsat.chain_bound_s`, and every part of
-    `bounds.lower_bound` (Pyomo + HiGHS: chain, work, equipment-limited, assignment LP)
-    when that module is present.
+    `bounds.lower_bound` (Pyomo + HiGHS: chain, work, equipment-limited, scarce
+    equipment, the assignment LP, station sharing up to the incumbent's makespan).
     """
     found: dict[str, float] = {"cpsat-chain": cpsat.chain_bound_s(problem)}
     try:
-        from lmas_kg.planning import bounds  # written alongside the exact MILP
-    except ImportError:
-        bounds = None
-    if bounds is not None and hasattr(bounds, "lower_bound"):
-        try:
-            report = bounds.lower_bound(problem, time_limit_s=time_limit_s)
-            parts = getattr(report, "parts", None) or {"bounds": float(report)}
-            found.update({k: float(v) for k, v in parts.items()})
-        except Exception as exc:  # a bound is an extra; never let it sink a plan
-            log.warning("bounds.lower_bound failed: %s", exc)
+        report = bounds.lower_bound(problem, time_limit_s=time_limit_s, ceiling_s=incumbent_s)
+        found.update({k: float(v) for k, v in report.parts.items()})
+    except Exception as exc:  # a bound is an extra; never let it sink a plan
+        log.warning("bounds.lower_bound failed: %s", exc)
     return max(found.values()), found
 
 
@@ -80,7 +74,11 @@ def plan(
     found: dict[str, object] = {}
 
     def bounds_now() -> None:
-        lb_, sources_ = lower_bound_s(problem, time_limit_s=max(1.0, min(15.0, 0.2 * time_limit_s)))
+        lb_, sources_ = lower_bound_s(
+            problem,
+            time_limit_s=max(1.0, min(15.0, 0.2 * time_limit_s)),
+            incumbent_s=tracker.incumbent_s,
+        )
         found["lb"], found["sources"] = lb_, sources_
         tracker.bound(lb_, "bounds")
 

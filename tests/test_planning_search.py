@@ -12,9 +12,13 @@ import pytest
 
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.checker import check_schedule
+from lmas_kg.planning.greedy import greedy_exact
+from lmas_kg.planning.instance import Instance
 from lmas_kg.planning.problem import PlanningProblem, PlanningState
 from lmas_kg.planning.progress import Progress
+from lmas_kg.planning.realise import realise
 from lmas_kg.planning.scheduler import plan
+from lmas_kg.planning.slot_model import exact_in_ticks
 
 
 def _files(n_asm: int = 2, earliest: float = 0.0, slow_setup: float = 40.0) -> dict:
@@ -203,13 +207,11 @@ def test_small_cases_use_the_exact_model_and_prove_their_optimum() -> None:
 
 
 def test_a_non_whole_tick_duration_gives_no_exact_bound() -> None:
-    from lmas_kg.planning import cpsat
-
     files = _files()
     files["shop_floor.json"]["cell_size_m"] = 5.03  # trips of 10.06 s: not whole ticks
     case = Case.from_json_files(files, name="odd")
-    inst = cpsat.Instance.build(PlanningProblem.from_case(case))
-    assert not cpsat.exact_in_ticks(inst)
+    inst = Instance.build(PlanningProblem.from_case(case))
+    assert not exact_in_ticks(inst)
     s = plan(case, time_limit_s=5, threads=1)
     _valid(case, s)
     assert "exact-cpsat" not in s.extra["search"]["bounds"]
@@ -218,14 +220,12 @@ def test_a_non_whole_tick_duration_gives_no_exact_bound() -> None:
 def test_the_exact_list_scheduler_gives_valid_plans_on_a_generated_case() -> None:
     import random
 
-    from lmas_kg.planning import cpsat
-
     generate = pytest.importorskip("lmas_kg.generator.generate")
     cases = pytest.importorskip("lmas_kg.generator.cases")
     case = generate.generate(cases.benchmark_case("l7").params(), 0, name="l7")
-    inst = cpsat.Instance.build(PlanningProblem.from_case(case))
+    inst = Instance.build(PlanningProblem.from_case(case))
     rng = random.Random(1)
     for kw in ({}, {"noise": 0.3, "window": 5000}, {"noise": 0.6, "penalty": 1.0}):
-        sol = cpsat.greedy_exact(inst, rng, **kw)
+        sol = greedy_exact(inst, rng, **kw)
         assert sol is not None and sol.unit_seq is not None
-        _valid(case, cpsat.realise(inst, sol).schedule)
+        _valid(case, realise(inst, sol).schedule)

@@ -1,0 +1,608 @@
+"""List schedulers: the first plan in well under a second, and randomised restarts.
+
+`greedy` is a Giffler-Thompson list scheduler that forms, uses and dissolves stations
+within the travel allowances, so its plan is a point of the slot model (a CP-SAT hint);
+`greedy_exact` is the same with exact unit and transporter travel (its plans are valid
+as they stand); `grasp` restarts both with random priorities (docs/planning.md, §2).
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass, field
+
+from lmas_kg.knowledge.case import Cell
+from lmas_kg.planning.instance import Instance, Solution, Station
+from lmas_kg.planning.problem import Operation, PlanningState, seconds, ticks
+from lmas_kg.planning.progress import ProgressTracker
+
+
+@dataclass
+class _GStation:
+    kind: str
+    cell: Cell
+    setup: int
+    ready: int
+    free_at: int
+    accepts: bool = True
+    dissolve: int | None = None  # set when dissolved
+    frozen_id: str | None = None
+    units: list[str] = field(default_factory=list)
+
+
+def _pick_candidate(
+    cands: list, window: int, remaining: dict[str, int], noise: float, rng: random.Random | None
+) -> tuple:
+    """Giffler-Thompson choice: among the candidates that can start before the earliest
+    completion (plus `window`), the one whose assembly has the most work left (randomised by
+    `noise` when an `rng` is given)."""
+    t_star = min(b[0][0] for b, _ in cands) + window
+    conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
+    if noise and rng is not None:
+        return max(conflict, key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()))
+    return max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+
+
+def _add_kept_stations(
+    stations: list[_GStation],
+    state: PlanningState,
+    frozen: dict,
+    inst: Instance,
+    unit_type: dict[str, str],
+) -> dict[str, int]:
+    """Append the stations a state keeps (formed or forming) to `stations`, as the greedy
+    schedulers see them; return each kept station's index by its id."""
+    sid_of: dict[str, int] = {}
+    for fs in state.stations.values():
+        sid_of[fs.id] = len(stations)
+        ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
+        free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
+        g = _GStation(
+            fs.station_type,
+            fs.cell,
+            ticks(fs.setup_start_s, up=False),
+            ticks(fs.ready_s),
+            free_at,
+            accepts=fs.accepts_new_work and fs.dissolve_s is None,
+            frozen_id=fs.id,
+            units=[u for u in fs.equipment if u in unit_type],
+        )
+        if fs.dissolve_s is not None:
+            g.dissolve = ticks(fs.dissolve_s)
+        elif not fs.accepts_new_work:
+            g.dissolve = free_at
+        stations.append(g)
+    return sid_of
+
+
+def _stations_out(stations: list[_GStation]) -> list[Station]:
+    """The solution's stations; one still standing dissolves when it is done."""
+    out = []
+    for g in stations:
+        d = g.dissolve if g.dissolve is not None else max(g.free_at, g.ready)
+        out.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id, tuple(g.units)))
+    return out
+
+
+def _form_station(
+    stations: list[_GStation],
+    new: tuple[str, Cell, int, list[str], set[int]],
+    inst: Instance,
+    cell_free: dict[Cell, int],
+    unit_holder: dict[str, int | None],
+    unit_avail: dict[str, int],
+) -> int:
+    """Dissolve the stations whose units the new one takes, append it, return its index.
+
+    `new` is (station type, cell, setup start, units, stations dissolved for them)."""
+    kind_id, cell, setup, chosen, kills = new
+    for k in kills:
+        gk = stations[k]
+        gk.dissolve = max(gk.free_at, gk.ready)
+        cell_free[gk.cell] = max(cell_free.get(gk.cell, 0), gk.dissolve)
+        for u in gk.units:
+            unit_holder[u] = None
+            unit_avail[u] = gk.dissolve
+    ready = setup + inst.setup[kind_id]
+    stations.append(_GStation(kind_id, cell, setup, ready, ready, units=list(chosen)))
+    i = len(stations) - 1
+    for u in chosen:
+        unit_holder[u] = i
+    return i
+
+
+def greedy(
+    inst: Instance,
+    rng: random.Random | None = None,
+    noise: float = 0.0,
+    window: int = 0,
+    penalty: float = 0.0,
+) -> Solution | None:
+    """Giffler-Thompson list scheduling with most-work-remaining priority.
+
+    Forms a station when no standing one of a capable type is better, taking units from
+    the free pool or dissolving the standing stations that free them earliest. The result
+    respects the CP model's allowances, so it is a valid hint.
+    """
+    prob = inst.problem
+    state = prob.state
+    frozen = prob.frozen
+    stations: list[_GStation] = []
+    unit_type = {u.id: u.equipment_type for u in prob.units}
+    unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
+    unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
+    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
+    for idx, g in enumerate(stations):
+        for u in g.units:
+            if g.dissolve is None:
+                unit_holder[u] = idx
+            else:
+                unit_avail[u] = max(unit_avail[u], g.dissolve)
+    cell_free = {c: 0 for c in inst.cluster}
+    for g in stations:
+        if g.dissolve is not None:
+            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
+    tr_delta = inst.transporter_delta
+
+    op_station: dict[str, int] = {}
+    op_start: dict[str, int] = {}
+    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
+    transport_start: dict[str, int] = {}
+    asm_free: dict[str, int] = {}
+    asm_cell: dict[str, Cell | None] = {}
+    done: set[str] = set()
+    remaining: dict[str, int] = {}
+    for a in prob.assemblies:
+        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
+        for f in fr:
+            op_station[f.id] = sid_of[f.station]
+            op_start[f.id] = ticks(f.start_s, up=False)
+            sequence[a.id].append(f.id)
+            done.add(f.id)
+        asm_free[a.id] = max(
+            [inst.now, *(ticks(f.end_s) for f in fr)],
+        )
+        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
+        remaining[a.id] = sum(
+            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
+        )
+
+    def arrival(asm: str, cell: Cell) -> tuple[int, int | None]:
+        """Earliest time the assembly can be at `cell`, and the transport start used."""
+        here = asm_cell[asm]
+        if here is None or here == cell:
+            return asm_free[asm], None
+        if not tr_avail:
+            return -1, None
+        t_free = min(tr_avail.values()) + tr_delta
+        ts = max(asm_free[asm], t_free)
+        return ts + inst.tt(here, cell), ts
+
+    def formation(kind_id: str) -> tuple[int, list[str], set[int]] | None:
+        """Earliest arrival of all units for a new station of `kind_id` (before the cell)."""
+        kind = prob.kind_by_id[kind_id]
+        chosen: list[str] = []
+        kills: set[int] = set()
+        f = inst.now
+        for e, n in kind.needs:
+            cands = []
+            for u, t in unit_type.items():
+                if t != e:
+                    continue
+                h = unit_holder[u]
+                if h is None:
+                    cands.append((unit_avail[u], 0, u, None))
+                else:
+                    g = stations[h]
+                    if g.frozen_id is not None and not g.accepts:
+                        continue
+                    cands.append((max(g.free_at, g.ready), 1, u, h))
+            if len(cands) < n:
+                return None
+            cands.sort()
+            for avail, _, u, h in cands[:n]:
+                chosen.append(u)
+                if h is not None:
+                    kills.add(h)
+                f = max(f, avail + inst.unit_delta[e])
+        return f, chosen, kills
+
+    def pick_cell(f: int, kills: set[int], near: Cell | None) -> tuple[Cell, int, set[int]] | None:
+        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
+        best = None
+        for c in inst.cluster:
+            extra: set[int] = set()
+            if c in alive_cells:
+                i = alive_cells[c]
+                if i not in kills:
+                    continue
+            t = max(f, cell_free.get(c, 0))
+            for i in kills:
+                if stations[i].cell == c:
+                    t = max(t, max(stations[i].free_at, stations[i].ready))
+            if not tr_avail and near is not None and c != near:
+                continue
+            dist = 0 if near is None else prob.cells_apart(near, c)
+            key = (t, dist, prob.cells_apart(prob.resource_area, c))
+            if best is None or key < best[0]:
+                best = (key, c, t, extra)
+        if best is None:
+            # every cluster cell holds a standing station: dissolve the earliest free one
+            cand = [
+                (max(g.free_at, g.ready), i)
+                for i, g in enumerate(stations)
+                if g.dissolve is None and g.cell in inst.cluster and g.accepts
+            ]
+            if not cand:
+                return None
+            t, i = min(cand)
+            return stations[i].cell, max(f, t), {i}
+        return best[1], best[2], best[3]
+
+    while True:
+        ready_ops: list[Operation] = []
+        for a in prob.assemblies:
+            for o in a.operations:
+                if o not in done and all(q in done for q in a.predecessors[o]):
+                    ready_ops.append(prob.operation_by_id[o])
+        if not ready_ops:
+            break
+        forms: dict[str, tuple[int, list[str], set[int]] | None] = {}
+        cands = []
+        for op in ready_ops:
+            best = None
+            for kind_id, p in inst.p[op.id].items():
+                rel = inst.release[op.id]
+                for i, g in enumerate(stations):
+                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
+                        continue
+                    arr, ts = arrival(op.assembly, g.cell)
+                    if arr < 0:
+                        continue
+                    est = max(rel, g.free_at, g.ready, arr)
+                    key = (est + p, est)
+                    if best is None or key < best[0]:
+                        best = (key, ("old", i, ts))
+                if kind_id not in forms:
+                    forms[kind_id] = formation(kind_id)
+                fm = forms[kind_id]
+                if fm is None:
+                    continue
+                f, chosen, kills = fm
+                pc = pick_cell(f, kills, asm_cell[op.assembly])
+                if pc is None:
+                    continue
+                cell, f2, extra = pc
+                arr, ts = arrival(op.assembly, cell)
+                if arr < 0:
+                    continue
+                ready = f2 + inst.setup[kind_id]
+                est = max(rel, ready, arr)
+                key = (est + p + int(penalty * inst.setup[kind_id]), est)
+                if best is None or key < best[0]:
+                    best = (key, ("new", kind_id, cell, f2, chosen, kills | extra, ts))
+            if best is not None:
+                cands.append((best, op))
+        if not cands:
+            return None
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
+        (_, est), choice = best
+        kind_p = None
+        if choice[0] == "old":
+            _, i, ts = choice
+            g = stations[i]
+        else:
+            _, kind_id, cell, f2, chosen, kills, ts = choice
+            i = _form_station(
+                stations,
+                (kind_id, cell, f2, chosen, kills),
+                inst,
+                cell_free,
+                unit_holder,
+                unit_avail,
+            )
+            g = stations[i]
+        kind_p = inst.p[op.id][g.kind]
+        # recompute the timing with the committed station (transporter may be the same)
+        arr, ts = arrival(op.assembly, g.cell)
+        est = max(inst.release[op.id], g.free_at, g.ready, arr)
+        if ts is not None:
+            tid = min(tr_avail, key=lambda t: tr_avail[t])
+            tr_avail[tid] = ts + inst.tt(asm_cell[op.assembly], g.cell)
+            transport_start[op.id] = ts
+        op_station[op.id] = i
+        op_start[op.id] = est
+        g.free_at = est + kind_p
+        asm_free[op.assembly] = est + kind_p
+        asm_cell[op.assembly] = g.cell
+        sequence[op.assembly].append(op.id)
+        remaining[op.assembly] -= min(inst.p[op.id].values())
+        done.add(op.id)
+    sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
+    sol.finish(inst)
+    return sol
+
+
+def greedy_exact(
+    inst: Instance,
+    rng: random.Random | None = None,
+    noise: float = 0.0,
+    cells: list[Cell] | None = None,
+    window: int = 0,
+    penalty: float = 0.0,
+) -> Solution | None:
+    """The list scheduler of `greedy` with exact travel instead of the allowances.
+
+    Units and transporters are tracked with their positions: a new station's setup starts
+    when the n-th soonest unit of each needed type can be at the chosen cell, and a
+    transport when a transporter can reach the pick-up. The units and transporters it
+    picks are recorded in the solution (`unit_seq`, `transporter_of`), so `realise`
+    follows them and the schedule is valid as it stands (not a point of the allowance
+    model, so it is an incumbent, not a hint).
+    """
+    prob = inst.problem
+    state = prob.state
+    frozen = prob.frozen
+    cells = list(cells or inst.cluster)
+    stations: list[_GStation] = []
+    unit_type = {u.id: u.equipment_type for u in prob.units}
+    unit_speed = {u.id: u.speed_m_s for u in prob.units}
+    unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
+    unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
+    unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
+    unit_seq: dict[str, list[int]] = {u.id: [] for u in prob.units}
+    by_type: dict[str, list[str]] = {}
+    for u in prob.units:
+        by_type.setdefault(u.equipment_type, []).append(u.id)
+    trip_cache: dict[tuple[str, Cell, Cell], int] = {}
+
+    def trip(u: str, a: Cell, b: Cell) -> int:
+        k = (u, a, b)
+        if k not in trip_cache:
+            trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
+        return trip_cache[k]
+
+    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
+    for idx, g in enumerate(stations):
+        for u in g.units:
+            unit_seq[u].append(idx)
+            unit_pos[u] = g.cell
+            if g.dissolve is None:
+                unit_holder[u] = idx
+            else:
+                unit_avail[u] = max(unit_avail[u], g.dissolve)
+    # units: their latest frozen station decides where they are
+    cell_free = {c: 0 for c in cells}
+    for g in stations:
+        if g.dissolve is not None:
+            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
+    tr_pos = {t.id: t.cell for t in prob.transporters}
+    tr_speed = {t.id: t.speed_m_s for t in prob.transporters}
+    if state.history is not None:
+        for t in state.history.transports:
+            if t.transporter in tr_pos and ticks(t.end_s) >= tr_avail[t.transporter]:
+                tr_avail[t.transporter] = ticks(t.end_s)
+                tr_pos[t.transporter] = tuple(t.to_cell)
+
+    op_station: dict[str, int] = {}
+    op_start: dict[str, int] = {}
+    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
+    transport_start: dict[str, int] = {}
+    transporter_of: dict[str, str] = {}
+    asm_free: dict[str, int] = {}
+    asm_cell: dict[str, Cell | None] = {}
+    done: set[str] = set()
+    remaining: dict[str, int] = {}
+    for a in prob.assemblies:
+        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
+        for f in fr:
+            op_station[f.id] = sid_of[f.station]
+            op_start[f.id] = ticks(f.start_s, up=False)
+            sequence[a.id].append(f.id)
+            done.add(f.id)
+        asm_free[a.id] = max([inst.now, *(ticks(f.end_s) for f in fr)])
+        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
+        remaining[a.id] = sum(
+            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
+        )
+
+    def arrival(asm: str, cell: Cell) -> tuple[int, int | None, str | None]:
+        here = asm_cell[asm]
+        if here is None or here == cell:
+            return asm_free[asm], None, None
+        if not tr_avail:
+            return -1, None, None
+        best = None
+        for t in tr_avail:
+            ts = max(asm_free[asm], tr_avail[t] + prob.travel_ticks(tr_speed[t], tr_pos[t], here))
+            end = ts + prob.travel_ticks(tr_speed[t], here, cell)
+            if best is None or (end, ts, t) < best:
+                best = (end, ts, t)
+        return best
+
+    def formation(kind_id: str, c: Cell):
+        """Earliest setup start at cell c, with the units and the stations to dissolve."""
+        kind = prob.kind_by_id[kind_id]
+        chosen: list[str] = []
+        kills: set[int] = set()
+        f = inst.now
+        for e, n in kind.needs:
+            cands = []
+            for u in by_type.get(e, []):
+                h = unit_holder[u]
+                if h is None:
+                    free = unit_avail[u]
+                else:
+                    g = stations[h]
+                    if g.frozen_id is not None and not g.accepts:
+                        continue
+                    free = max(g.free_at, g.ready)
+                cands.append((free + trip(u, unit_pos[u], c), h is not None, u, h))
+            if len(cands) < n:
+                return None
+            cands.sort()
+            for arr, _, u, h in cands[:n]:
+                chosen.append(u)
+                if h is not None:
+                    kills.add(h)
+                f = max(f, arr)
+        return f, chosen, kills
+
+    def cell_time(c: Cell, f: int, kills: set[int], alive_cells: dict[Cell, int]) -> int | None:
+        if c in alive_cells and alive_cells[c] not in kills:
+            return None
+        t = max(f, cell_free.get(c, 0))
+        for i in kills:
+            if stations[i].cell == c:
+                t = max(t, max(stations[i].free_at, stations[i].ready))
+        return t
+
+    while True:
+        ready_ops: list[Operation] = []
+        for a in prob.assemblies:
+            for o in a.operations:
+                if o not in done and all(q in done for q in a.predecessors[o]):
+                    ready_ops.append(prob.operation_by_id[o])
+        if not ready_ops:
+            break
+        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
+        forms: dict[tuple[str, Cell], tuple | None] = {}
+        cands = []
+        for op in ready_ops:
+            best = None
+            here = asm_cell[op.assembly]
+            for kind_id, p in inst.p[op.id].items():
+                rel = inst.release[op.id]
+                for i, g in enumerate(stations):
+                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
+                        continue
+                    arr, ts, tr = arrival(op.assembly, g.cell)
+                    if arr < 0:
+                        continue
+                    est = max(rel, g.free_at, g.ready, arr)
+                    key = (est + p, est)
+                    if best is None or key < best[0]:
+                        best = (key, ("old", i, ts, tr))
+                for c in cells:
+                    if not tr_avail and here is not None and c != here:
+                        continue
+                    fk = (kind_id, c)
+                    if fk not in forms:
+                        forms[fk] = formation(kind_id, c)
+                    fm = forms[fk]
+                    if fm is None:
+                        continue
+                    f, chosen, kills = fm
+                    f2 = cell_time(c, f, kills, alive_cells)
+                    if f2 is None:
+                        continue
+                    arr, ts, tr = arrival(op.assembly, c)
+                    if arr < 0:
+                        continue
+                    est = max(rel, f2 + inst.setup[kind_id], arr)
+                    key = (est + p + int(penalty * inst.setup[kind_id]), est)
+                    if best is None or key < best[0]:
+                        best = (key, ("new", kind_id, c, f2, chosen, kills, ts, tr))
+            if best is not None:
+                cands.append((best, op))
+        if not cands:
+            return None
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
+        choice = best[1]
+        if choice[0] == "old":
+            i = choice[1]
+            g = stations[i]
+        else:
+            _, kind_id, cell, f2, chosen, kills, _, _ = choice
+            i = _form_station(
+                stations,
+                (kind_id, cell, f2, chosen, kills),
+                inst,
+                cell_free,
+                unit_holder,
+                unit_avail,
+            )
+            g = stations[i]
+            for u in chosen:
+                unit_pos[u] = cell
+                unit_seq[u].append(i)
+        arr, ts, tr = arrival(op.assembly, g.cell)
+        est = max(inst.release[op.id], g.free_at, g.ready, arr)
+        if ts is not None:
+            here = asm_cell[op.assembly]
+            tr_avail[tr] = ts + prob.travel_ticks(tr_speed[tr], here, g.cell)
+            tr_pos[tr] = g.cell
+            transport_start[op.id] = ts
+            transporter_of[op.id] = tr
+        kind_p = inst.p[op.id][g.kind]
+        op_station[op.id] = i
+        op_start[op.id] = est
+        g.free_at = est + kind_p
+        asm_free[op.assembly] = est + kind_p
+        asm_cell[op.assembly] = g.cell
+        sequence[op.assembly].append(op.id)
+        remaining[op.assembly] -= min(inst.p[op.id].values())
+        done.add(op.id)
+    sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
+    sol.unit_seq = unit_seq
+    sol.transporter_of = transporter_of
+    sol.finish(inst)
+    return sol
+
+
+def best_greedy(inst: Instance, tries: int = 12, seed: int = 0, budget_s: float = 2.0):
+    """The deterministic greedy plus a few randomised priority variants; the best one."""
+    t0 = time.monotonic()
+    best = greedy(inst)
+    rng = random.Random(seed)
+    for _ in range(tries):
+        if time.monotonic() - t0 > budget_s:
+            break
+        s = greedy(inst, rng, noise=0.3)
+        if s is not None and (best is None or s.makespan < best.makespan):
+            best = s
+    return best
+
+
+def grasp(
+    inst: Instance,
+    hint: Solution,
+    rng: random.Random,
+    deadline: float,
+    tracker: ProgressTracker | None = None,
+) -> tuple[Solution, list[Solution], int]:
+    """Randomised restarts of the list schedulers until `deadline`.
+
+    Each run draws a priority noise, a conflict window (how much later than the earliest
+    finish an operation may still be preferred for its assembly's remaining work) and a
+    formation penalty. Returns the best allowance plan (the CP hint: a point of the
+    allowance model), the best plans of both schedulers, and the number of runs.
+    """
+    p_min = [min(v.values()) for v in inst.p.values() if v]
+    avg = sum(p_min) / max(1, len(p_min))
+    best_allow, best_exact = hint, None
+    runs = 0
+    while time.monotonic() < deadline:
+        runs += 1
+        kw = {
+            "noise": rng.choice((0.1, 0.3, 0.6)),
+            "window": int(rng.choice((0.0, 0.0, 0.5, 1.0, 2.0)) * avg),
+            "penalty": rng.choice((0.0, 0.0, 0.5, 1.0)),
+        }
+        if runs % 3 == 0:
+            s = greedy_exact(inst, rng, **kw)
+            if s is not None and (best_exact is None or s.makespan < best_exact.makespan):
+                best_exact = s
+                if tracker is not None:
+                    tracker.solution(seconds(s.makespan))
+        else:
+            s = greedy(inst, rng, **kw)
+            if s is not None and s.makespan < best_allow.makespan:
+                best_allow = s
+                if tracker is not None:
+                    tracker.solution(seconds(s.makespan))
+    pool = [best_allow] + ([best_exact] if best_exact is not None else [])
+    return best_allow, pool, runs

@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from lmas_kg import namespaces as ns
 from lmas_kg.holons.sparql import render, value
 from lmas_kg.knowledge.case import Case
-from lmas_kg.planning.problem import FrozenOperation, FrozenStation, PlanningState
+from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import PlannedTransport, Schedule
 
 EPS_S = 1e-3  # `now` for the planner is the failure time plus this (strictly after it)
@@ -112,94 +112,7 @@ def planning_state(
 ) -> tuple[PlanningState, Schedule]:
     """The planner's state at `now` (just after the failure) and the as-executed plan."""
     executed = as_executed(ex, plan, move_iris, transport_iris, now)
-    return state_from_schedule(case, executed, now + EPS_S, failed_units), executed
-
-
-def state_from_schedule(
-    case: Case, schedule: Schedule, now_s: float, failed_units: Iterable[str] = ()
-) -> PlanningState:
-    """`PlanningState.from_schedule` with two repairs (see the disruption report):
-
-    - an operation not begun is frozen only when the *last* transport into its cell before
-      it has begun (the sub-assembly is on its way there or waits there); the planner's
-      version froze every later operation of an assembly that had once been carried to the
-      same cell, so little was left to re-plan;
-    - every unit of a kept station has its move in the history, also a unit that has not
-      left yet (the planner emits no moves for kept stations, so it would never arrive).
-    """
-    failed = frozenset(failed_units)
-    ops_by_asm: dict[str, list] = {}
-    for o in schedule.operations:
-        ops_by_asm.setdefault(o.assembly, []).append(o)
-    frozen: dict[str, FrozenOperation] = {}
-    stranded: dict[str, tuple] = {}
-    by_id = {s.id: s for s in schedule.stations}
-    for asm, ops in ops_by_asm.items():
-        ops.sort(key=lambda o: (o.start_s, o.id))
-        for o in ops:
-            if o.start_s < now_s:
-                frozen[o.id] = FrozenOperation(o.id, o.station, o.start_s, o.end_s)
-        begun = [t for t in schedule.transports if t.assembly == asm and t.start_s < now_s]
-        if begun:
-            last = max(begun, key=lambda t: t.start_s)
-            nxt = next((o for o in ops if o.start_s >= last.start_s - 1e-9), None)
-            if nxt is not None and nxt.id not in frozen:
-                if failed & set(by_id[nxt.station].equipment):
-                    # carried to a station that failed: it must leave from there
-                    stranded[asm] = (tuple(last.to_cell), last.end_s, last.transporter)
-                else:
-                    frozen[nxt.id] = FrozenOperation(nxt.id, nxt.station, nxt.start_s, nxt.end_s)
-    moving = {m.station for m in schedule.equipment_moves if m.start_s < now_s}
-    used = {f.station for f in frozen.values()}
-    stations: dict[str, FrozenStation] = {}
-    for s in schedule.stations:
-        if s.id not in used and s.id not in moving:
-            continue
-        has_failed = bool(failed & set(s.equipment))
-        last_end = max((f.end_s for f in frozen.values() if f.station == s.id), default=s.ready_s)
-        dissolve: float | None = None
-        if s.dissolve_s < now_s:
-            dissolve = s.dissolve_s
-        elif has_failed:
-            dissolve = max(now_s, last_end, s.ready_s)
-        stations[s.id] = FrozenStation(
-            s.id,
-            s.station_type,
-            tuple(s.cell),
-            tuple(s.equipment),
-            s.setup_start_s,
-            s.ready_s,
-            dissolve,
-            accepts_new_work=not has_failed,
-        )
-    positions: dict[str, tuple] = {}
-    for u in case.equipment:
-        last: tuple | None = None
-        for s in stations.values():
-            later = s.dissolve_s is not None and (last is None or s.dissolve_s > last[1])
-            if u.id in s.equipment and later:
-                last = (s.cell, s.dissolve_s)
-        if last is not None:
-            positions[u.id] = last
-    for t in schedule.transports:
-        if t.start_s < now_s:
-            prev = positions.get(t.transporter)
-            if prev is None or t.end_s > prev[1]:
-                positions[t.transporter] = (tuple(t.to_cell), t.end_s)
-    history = Schedule(
-        case=schedule.case,
-        status="history",
-        makespan_s=None,
-        lower_bound_s=None,
-        gap=None,
-        solve_time_s=0.0,
-        solver={},
-        transports=[t for t in schedule.transports if t.start_s < now_s],
-        equipment_moves=[m for m in schedule.equipment_moves if m.station in stations],
-    )
-    state = PlanningState(now_s, frozen, stations, positions, failed, history)
-    state.stranded = stranded  # not a planner field: see `from_where_they_are`
-    return state
+    return PlanningState.from_schedule(case, executed, now + EPS_S, failed_units), executed
 
 
 def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:
@@ -212,7 +125,7 @@ def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) ->
     that can reach B empty after the sub-assembly arrived and deliver it before the next
     operation starts without delaying its other trips, the planner's own first (then the
     earliest delivery); the checker accepts such a chain of legs (planning/checker.py)."""
-    stranded = getattr(state, "stranded", {})
+    stranded = state.stranded
     if not stranded:
         return schedule
     out = copy.deepcopy(schedule)

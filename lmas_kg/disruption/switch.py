@@ -48,7 +48,6 @@ from lmas_kg.disruption.state import (
     as_executed,
     from_where_they_are,
     shifted,
-    state_from_schedule,
 )
 from lmas_kg.holons import equipment as equipment_rules
 from lmas_kg.holons.bus import MoveArrived, ProcessingDone, SetupDone
@@ -56,6 +55,7 @@ from lmas_kg.holons.sparql import dbl, integer, iri, text, value
 from lmas_kg.holons.sparql import render as render_holons
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.planning.plan_graph import store_schedule
+from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import PlannedMove, Schedule
 from lmas_kg.simulation.physics import cell_of
 
@@ -642,7 +642,7 @@ class SwitchMechanism:
         from lmas_kg.planning.scheduler import plan
 
         executed = as_executed(self.ex, self.schedule, self.move_iris, self.transport_iris, now)
-        state = state_from_schedule(self.case, executed, now + EPS_S, self.failed)
+        state = PlanningState.from_schedule(self.case, executed, now + EPS_S, self.failed)
         t0 = time.perf_counter()
         new = plan(
             self.case, time_limit_s=limit_s, threads=self.threads, state=state, seed=self.seed

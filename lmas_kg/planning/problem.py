@@ -197,6 +197,9 @@ class PlanningState:
       they are free (e.g. the dissolve time of their last station).
     - `failed_units`: never used again.
     - `history`: transports and equipment moves already begun, copied into the answer.
+    - `stranded`: assemblies carried to a station that then failed, with the cell where
+      they wait, since when, and the transporter that brought them (the disruption layer
+      sends them on from there).
     """
 
     now_s: float = 0.0
@@ -205,6 +208,7 @@ class PlanningState:
     unit_positions: dict[str, tuple[Cell, float]] = field(default_factory=dict)
     failed_units: frozenset[str] = frozenset()
     history: Schedule | None = None
+    stranded: dict[str, tuple[Cell, float, str]] = field(default_factory=dict)
 
     @property
     def is_empty(self) -> bool:
@@ -216,66 +220,19 @@ class PlanningState:
     ) -> PlanningState:
         """The state at `now_s` of a factory executing `schedule` exactly.
 
-        Operations started before now (and operations whose inbound transport started) are
-        frozen; stations with a frozen operation or with a unit already on its way are kept;
-        a kept station holding a failed unit takes no new work and dissolves when its
-        running operation ends (SA21).
+        Frozen: operations started before now, and the operation an assembly's last begun
+        transport carries it to (it is on its way there or waits there), unless that
+        operation's station holds a failed unit: then the assembly is `stranded` at that
+        cell. Kept: stations with a frozen operation or with a unit already on its way; a
+        kept station holding a failed unit takes no new work and dissolves when its running
+        operation ends (SA21). The history holds the begun transports and every move of a
+        kept station's units, also of a unit that has not left yet (the planner emits no
+        moves for kept stations, so it would never arrive otherwise).
         """
         failed = frozenset(failed_units)
-        started_transport = {
-            (t.assembly, t.to_cell, t.end_s) for t in schedule.transports if t.start_s < now_s
-        }
-        st_by_id = {s.id: s for s in schedule.stations}
-        frozen_ops: dict[str, FrozenOperation] = {}
-        for o in schedule.operations:
-            cell = st_by_id[o.station].cell
-            inbound = any(
-                a == o.assembly and c == cell and e <= o.start_s + 1e-9
-                for a, c, e in started_transport
-            )
-            if o.start_s < now_s or (inbound and _inbound_is_last(schedule, o, cell)):
-                frozen_ops[o.id] = FrozenOperation(o.id, o.station, o.start_s, o.end_s)
-        moving = {m.station for m in schedule.equipment_moves if m.start_s < now_s}
-        used = {o.station for o in frozen_ops.values()}
-        stations: dict[str, FrozenStation] = {}
-        for s in schedule.stations:
-            if s.id not in used and s.id not in moving:
-                continue
-            has_failed = bool(failed & set(s.equipment))
-            last_end = max(
-                (o.end_s for o in frozen_ops.values() if o.station == s.id), default=s.ready_s
-            )
-            dissolve: float | None = None
-            if s.dissolve_s < now_s:
-                dissolve = s.dissolve_s
-            elif has_failed:
-                dissolve = max(now_s, last_end, s.ready_s)
-            stations[s.id] = FrozenStation(
-                s.id,
-                s.station_type,
-                tuple(s.cell),
-                tuple(s.equipment),
-                s.setup_start_s,
-                s.ready_s,
-                dissolve,
-                accepts_new_work=not has_failed,
-            )
-        # free units: their last kept station if dissolved, else their start location
-        positions: dict[str, tuple[Cell, float]] = {}
-        for u in case.equipment:
-            last: tuple[Cell, float] | None = None
-            for s in stations.values():
-                later = last is None or (s.dissolve_s or 0.0) > last[1]
-                if u.id in s.equipment and s.dissolve_s is not None and later:
-                    last = (s.cell, s.dissolve_s)
-            if last is not None:
-                positions[u.id] = last
-        # transporters: where their last begun transport ends
-        for t in schedule.transports:
-            if t.start_s < now_s:
-                prev = positions.get(t.transporter)
-                if prev is None or t.end_s > prev[1]:
-                    positions[t.transporter] = (tuple(t.to_cell), t.end_s)
+        frozen, stranded = _frozen_operations(schedule, now_s, failed)
+        stations = _kept_stations(schedule, now_s, failed, frozen)
+        positions = _free_positions(case, schedule, now_s, stations)
         history = Schedule(
             case=schedule.case,
             status="history",
@@ -285,22 +242,88 @@ class PlanningState:
             solve_time_s=0.0,
             solver={},
             transports=[t for t in schedule.transports if t.start_s < now_s],
-            equipment_moves=[
-                m for m in schedule.equipment_moves if m.start_s < now_s and m.station in stations
-            ],
+            equipment_moves=[m for m in schedule.equipment_moves if m.station in stations],
         )
-        return cls(now_s, frozen_ops, stations, positions, failed, history)
+        return cls(now_s, frozen, stations, positions, failed, history, stranded)
 
 
-def _inbound_is_last(schedule: Schedule, op, cell) -> bool:
-    """True when the transport into `op`'s cell is the assembly's last one before `op`."""
-    prev = [
-        t for t in schedule.transports if t.assembly == op.assembly and t.end_s <= op.start_s + 1e-9
-    ]
-    if not prev:
-        return False
-    last = max(prev, key=lambda t: t.end_s)
-    return tuple(last.to_cell) == tuple(cell) and last.start_s < op.start_s
+def _frozen_operations(
+    schedule: Schedule, now_s: float, failed: frozenset[str]
+) -> tuple[dict[str, FrozenOperation], dict[str, tuple[Cell, float, str]]]:
+    """The operations `from_schedule` freezes, and the stranded assemblies."""
+    by_id = {s.id: s for s in schedule.stations}
+    ops_by_asm: dict[str, list] = {}
+    for o in schedule.operations:
+        ops_by_asm.setdefault(o.assembly, []).append(o)
+    frozen: dict[str, FrozenOperation] = {}
+    stranded: dict[str, tuple[Cell, float, str]] = {}
+    for asm, ops in ops_by_asm.items():
+        ops.sort(key=lambda o: (o.start_s, o.id))
+        for o in ops:
+            if o.start_s < now_s:
+                frozen[o.id] = FrozenOperation(o.id, o.station, o.start_s, o.end_s)
+        begun = [t for t in schedule.transports if t.assembly == asm and t.start_s < now_s]
+        if not begun:
+            continue
+        last = max(begun, key=lambda t: t.start_s)
+        nxt = next((o for o in ops if o.start_s >= last.start_s - 1e-9), None)
+        if nxt is None or nxt.id in frozen:
+            continue
+        if failed & set(by_id[nxt.station].equipment):
+            stranded[asm] = (tuple(last.to_cell), last.end_s, last.transporter)
+        else:
+            frozen[nxt.id] = FrozenOperation(nxt.id, nxt.station, nxt.start_s, nxt.end_s)
+    return frozen, stranded
+
+
+def _kept_stations(
+    schedule: Schedule, now_s: float, failed: frozenset[str], frozen: dict[str, FrozenOperation]
+) -> dict[str, FrozenStation]:
+    moving = {m.station for m in schedule.equipment_moves if m.start_s < now_s}
+    used = {f.station for f in frozen.values()}
+    stations: dict[str, FrozenStation] = {}
+    for s in schedule.stations:
+        if s.id not in used and s.id not in moving:
+            continue
+        has_failed = bool(failed & set(s.equipment))
+        last_end = max((f.end_s for f in frozen.values() if f.station == s.id), default=s.ready_s)
+        dissolve: float | None = None
+        if s.dissolve_s < now_s:
+            dissolve = s.dissolve_s
+        elif has_failed:
+            dissolve = max(now_s, last_end, s.ready_s)
+        stations[s.id] = FrozenStation(
+            s.id,
+            s.station_type,
+            tuple(s.cell),
+            tuple(s.equipment),
+            s.setup_start_s,
+            s.ready_s,
+            dissolve,
+            accepts_new_work=not has_failed,
+        )
+    return stations
+
+
+def _free_positions(
+    case: Case, schedule: Schedule, now_s: float, stations: dict[str, FrozenStation]
+) -> dict[str, tuple[Cell, float]]:
+    """Units: their last dissolved kept station; transporters: their last begun drop-off."""
+    positions: dict[str, tuple[Cell, float]] = {}
+    for u in case.equipment:
+        last: tuple[Cell, float] | None = None
+        for s in stations.values():
+            later = s.dissolve_s is not None and (last is None or s.dissolve_s > last[1])
+            if u.id in s.equipment and later:
+                last = (s.cell, s.dissolve_s)
+        if last is not None:
+            positions[u.id] = last
+    for t in schedule.transports:
+        if t.start_s < now_s:
+            prev = positions.get(t.transporter)
+            if prev is None or t.end_s > prev[1]:
+                positions[t.transporter] = (tuple(t.to_cell), t.end_s)
+    return positions
 
 
 @dataclass

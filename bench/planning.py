@@ -64,6 +64,15 @@ def _fmt(x, spec: str = ".1f") -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _bound_part(row: dict) -> str:
+    """The bound part that gives the lower bound (the first listed on a tie)."""
+    parts = row.get("bounds") or {}
+    if not parts:
+        return "-"
+    best = max(parts.values())
+    return next(k for k, v in parts.items() if v == best)
+
+
 def write(rows: list[dict], time_limit: float, threads: int) -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "planning.json").write_text(
@@ -75,13 +84,15 @@ def write(rows: list[dict], time_limit: float, threads: int) -> None:
         "",
         f"Seed 0, {time_limit:g} s limit per case, {threads} threads "
         "(`.venv/bin/python bench/planning.py`). Gap = (makespan - lower bound) / makespan;",
-        "the lower bound is the best of the chain/work bounds and the assignment LP",
-        "(`lmas_kg.planning.bounds`). Every schedule was checked with `check_schedule`.",
+        "the lower bound is the best part of `lmas_kg.planning.bounds` (chain, work, equipment,",
+        "assignment LP, station sharing; `bound from` names it). Every schedule was checked",
+        "with `check_schedule`.",
         "Thesis: tables 15/16 (MILP, up to 166 h; its instances were other random draws).",
         "",
-        "| case | ops | status | makespan [s] | lower bound [s] | gap | first feasible [s] "
-        "| best found [s] | valid | thesis gap / runtime | thesis completion [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| case | ops | status | makespan [s] | lower bound [s] | bound from | gap "
+        "| first feasible [s] | best found [s] | valid | thesis gap / runtime "
+        "| thesis completion [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         th = THESIS.get(r["case"])
@@ -90,7 +101,8 @@ def write(rows: list[dict], time_limit: float, threads: int) -> None:
         gap = "-" if r["gap"] is None else f"{100 * r['gap']:.2f} %"
         lines.append(
             f"| {r['case']} | {r['operations']} | {r['status']} | {_fmt(r['makespan_s'])} "
-            f"| {_fmt(r['lower_bound_s'])} | {gap} | {_fmt(r['first_feasible_s'], '.2f')} "
+            f"| {_fmt(r['lower_bound_s'])} | {_bound_part(r)} | {gap} "
+            f"| {_fmt(r['first_feasible_s'], '.2f')} "
             f"| {_fmt(r['best_found_s'], '.1f')} | {'yes' if r['valid'] else 'NO'} "
             f"| {tg} | {tc} |"
         )

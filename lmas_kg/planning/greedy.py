@@ -76,6 +76,52 @@ def _add_kept_stations(
     return sid_of
 
 
+@dataclass
+class _Progress:
+    """What a list scheduler has placed so far: per operation its station and start, per
+    assembly its order, where it is and when it is free, and its work still to do."""
+
+    op_station: dict[str, int] = field(default_factory=dict)
+    op_start: dict[str, int] = field(default_factory=dict)
+    sequence: dict[str, list[str]] = field(default_factory=dict)
+    transport_start: dict[str, int] = field(default_factory=dict)
+    asm_free: dict[str, int] = field(default_factory=dict)
+    asm_cell: dict[str, Cell | None] = field(default_factory=dict)
+    done: set[str] = field(default_factory=set)
+    remaining: dict[str, int] = field(default_factory=dict)
+
+    @classmethod
+    def start(cls, inst: Instance, stations: list[_GStation], sid_of: dict[str, int]) -> _Progress:
+        """The frozen operations of the state, placed as they are."""
+        pl = cls()
+        frozen = inst.problem.frozen
+        for a in inst.problem.assemblies:
+            fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
+            pl.sequence[a.id] = [f.id for f in fr]
+            for f in fr:
+                pl.op_station[f.id] = sid_of[f.station]
+                pl.op_start[f.id] = ticks(f.start_s, up=False)
+                pl.done.add(f.id)
+            pl.asm_free[a.id] = max([inst.now, *(ticks(f.end_s) for f in fr)])
+            pl.asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
+            pl.remaining[a.id] = sum(
+                min(inst.p[o].values()) for o in a.operations if o not in pl.done and inst.p[o]
+            )
+        return pl
+
+    def commit(self, inst: Instance, op: Operation, i: int, g: _GStation, start: int) -> None:
+        """Place `op` on station `i` (= `g`) at `start`."""
+        end = start + inst.p[op.id][g.kind]
+        self.op_station[op.id] = i
+        self.op_start[op.id] = start
+        g.free_at = end
+        self.asm_free[op.assembly] = end
+        self.asm_cell[op.assembly] = g.cell
+        self.sequence[op.assembly].append(op.id)
+        self.remaining[op.assembly] -= min(inst.p[op.id].values())
+        self.done.add(op.id)
+
+
 def _stations_out(stations: list[_GStation]) -> list[Station]:
     """The solution's stations; one still standing dissolves when it is done."""
     out = []
@@ -146,28 +192,10 @@ def greedy(
     tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
     tr_delta = inst.transporter_delta
 
-    op_station: dict[str, int] = {}
-    op_start: dict[str, int] = {}
-    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
-    transport_start: dict[str, int] = {}
-    asm_free: dict[str, int] = {}
-    asm_cell: dict[str, Cell | None] = {}
-    done: set[str] = set()
-    remaining: dict[str, int] = {}
-    for a in prob.assemblies:
-        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
-        for f in fr:
-            op_station[f.id] = sid_of[f.station]
-            op_start[f.id] = ticks(f.start_s, up=False)
-            sequence[a.id].append(f.id)
-            done.add(f.id)
-        asm_free[a.id] = max(
-            [inst.now, *(ticks(f.end_s) for f in fr)],
-        )
-        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
-        remaining[a.id] = sum(
-            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
-        )
+    pl = _Progress.start(inst, stations, sid_of)
+    op_station, op_start, sequence = pl.op_station, pl.op_start, pl.sequence
+    transport_start, asm_free, asm_cell = pl.transport_start, pl.asm_free, pl.asm_cell
+    done, remaining = pl.done, pl.remaining
 
     def arrival(asm: str, cell: Cell) -> tuple[int, int | None]:
         """Earliest time the assembly can be at `cell`, and the transport start used."""
@@ -289,7 +317,6 @@ def greedy(
             return None
         (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
         (_, est), choice = best
-        kind_p = None
         if choice[0] == "old":
             _, i, ts = choice
             g = stations[i]
@@ -304,7 +331,6 @@ def greedy(
                 unit_avail,
             )
             g = stations[i]
-        kind_p = inst.p[op.id][g.kind]
         # recompute the timing with the committed station (transporter may be the same)
         arr, ts = arrival(op.assembly, g.cell)
         est = max(inst.release[op.id], g.free_at, g.ready, arr)
@@ -312,14 +338,7 @@ def greedy(
             tid = min(tr_avail, key=lambda t: tr_avail[t])
             tr_avail[tid] = ts + inst.tt(asm_cell[op.assembly], g.cell)
             transport_start[op.id] = ts
-        op_station[op.id] = i
-        op_start[op.id] = est
-        g.free_at = est + kind_p
-        asm_free[op.assembly] = est + kind_p
-        asm_cell[op.assembly] = g.cell
-        sequence[op.assembly].append(op.id)
-        remaining[op.assembly] -= min(inst.p[op.id].values())
-        done.add(op.id)
+        pl.commit(inst, op, i, g, est)
     sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
     sol.finish(inst)
     return sol
@@ -387,27 +406,11 @@ def greedy_exact(
                 tr_avail[t.transporter] = ticks(t.end_s)
                 tr_pos[t.transporter] = tuple(t.to_cell)
 
-    op_station: dict[str, int] = {}
-    op_start: dict[str, int] = {}
-    sequence: dict[str, list[str]] = {a.id: [] for a in prob.assemblies}
-    transport_start: dict[str, int] = {}
+    pl = _Progress.start(inst, stations, sid_of)
+    op_station, op_start, sequence = pl.op_station, pl.op_start, pl.sequence
+    transport_start, asm_free, asm_cell = pl.transport_start, pl.asm_free, pl.asm_cell
+    done, remaining = pl.done, pl.remaining
     transporter_of: dict[str, str] = {}
-    asm_free: dict[str, int] = {}
-    asm_cell: dict[str, Cell | None] = {}
-    done: set[str] = set()
-    remaining: dict[str, int] = {}
-    for a in prob.assemblies:
-        fr = sorted((frozen[o] for o in a.operations if o in frozen), key=lambda f: f.start_s)
-        for f in fr:
-            op_station[f.id] = sid_of[f.station]
-            op_start[f.id] = ticks(f.start_s, up=False)
-            sequence[a.id].append(f.id)
-            done.add(f.id)
-        asm_free[a.id] = max([inst.now, *(ticks(f.end_s) for f in fr)])
-        asm_cell[a.id] = stations[sid_of[fr[-1].station]].cell if fr else None
-        remaining[a.id] = sum(
-            min(inst.p[o].values()) for o in a.operations if o not in done and inst.p[o]
-        )
 
     def arrival(asm: str, cell: Cell) -> tuple[int, int | None, str | None]:
         here = asm_cell[asm]
@@ -537,15 +540,7 @@ def greedy_exact(
             tr_pos[tr] = g.cell
             transport_start[op.id] = ts
             transporter_of[op.id] = tr
-        kind_p = inst.p[op.id][g.kind]
-        op_station[op.id] = i
-        op_start[op.id] = est
-        g.free_at = est + kind_p
-        asm_free[op.assembly] = est + kind_p
-        asm_cell[op.assembly] = g.cell
-        sequence[op.assembly].append(op.id)
-        remaining[op.assembly] -= min(inst.p[op.id].values())
-        done.add(op.id)
+        pl.commit(inst, op, i, g, est)
     sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
     sol.unit_seq = unit_seq
     sol.transporter_of = transporter_of

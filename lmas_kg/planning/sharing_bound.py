@@ -69,9 +69,11 @@ def station_sharing_bound(
     """The largest makespan in [floor_s, ceiling_s] the sharing LP refutes (else floor_s)."""
     if not b.state.is_empty or not b.open_ops or b.slots <= 0 or ceiling_s <= floor_s:
         return floor_s
+    step = max(_RESOLUTION_S, _RESOLUTION_SHARE * floor_s)
+    if floor_s + step >= ceiling_s:
+        return floor_s
     deadline = time.monotonic() + time_limit_s
     lp = _SharingLP(b, deadline)
-    step = max(_RESOLUTION_S, _RESOLUTION_SHARE * floor_s)
     if not lp.refutes(floor_s + step):  # nothing to gain: the usual case, one LP
         return floor_s
     lo, hi = floor_s + step, ceiling_s

@@ -147,8 +147,9 @@ class _SharingLP:
         g = _Graph(makespan, nodes, self._edges(nodes, makespan))
         budget = self.b.slots * (makespan - self.a0)
         limit = budget * (1 + _MARGIN_SHARE) + _MARGIN_S
-        lp = _LP(len(nodes) + len(g.edges), self._cost(g))
-        for row in self._rows(g):
+        cost = self._cost(g)
+        lp = _LP(len(nodes) + len(g.edges), cost)
+        for row in self._rows(g, cost):
             lp.add_row(*row)
         index = {(n.op, n.kind): i for i, n in enumerate(nodes)}
         for key_set in self.cuts:
@@ -166,9 +167,9 @@ class _SharingLP:
             found = self._violated_sets(g, lp.values)
             if not found:
                 return False
-            for members in found:
+            for members, cut in found:
                 self.cuts.append(frozenset((nodes[i].op, nodes[i].kind) for i in members))
-                lp.add_row(*self._set_cut(g, members))
+                lp.add_row(*cut)
         return False
 
     def _edges(self, nodes: list[_Node], makespan: float) -> list[tuple[int, int, float]]:
@@ -211,7 +212,7 @@ class _SharingLP:
         held = [n.p + self.b.kinds[n.kind].setup_s for n in g.nodes]
         return np.array(held + [-saving for _, _, saving in g.edges], dtype=float)
 
-    def _rows(self, g: _Graph) -> list[_Row]:
+    def _rows(self, g: _Graph, cost: np.ndarray) -> list[_Row]:
         kinds, nodes, edges = self.b.kinds, g.nodes, g.edges
         rows: list[_Row] = []
         by_op: dict[str, list[int]] = {}
@@ -231,7 +232,6 @@ class _SharingLP:
         for a, members in by_assembly.items():  # an assembly's operations never overlap
             cap = g.makespan - self.assembly_budget[a]
             rows.append((members, [nodes[i].p for i in members], -math.inf, cap))
-        cost = self._cost(g)
         for etype in self.etypes:  # units hold their stations from arrival to C
             need = {k: c for k, kind in kinds.items() for t, c in kind.needs if t == etype}
             cols = [i for i, n in enumerate(nodes) if n.kind in need]
@@ -258,9 +258,9 @@ class _SharingLP:
         paths = max(1, math.ceil(work / span - 1e-9)) if span > 0 else len(members)
         return cols, [1.0] * len(cols), -math.inf, float(len(members) - paths)
 
-    def _violated_sets(self, g: _Graph, values: np.ndarray) -> list[list[int]]:
+    def _violated_sets(self, g: _Graph, values: np.ndarray) -> list[tuple[list[int], _Row]]:
         """Node sets of the LP solution's stations (chains and cycles of its edges above
-        one half) whose set cut the solution violates."""
+        one half) whose set cut the solution violates, each with that cut."""
         succ: dict[int, int] = {}
         pred: dict[int, int] = {}
         for e, (i, j, _) in enumerate(g.edges):
@@ -281,9 +281,10 @@ class _SharingLP:
                 v = succ.get(v)
             if len(members) < 2:
                 continue
-            cols, _, _, upper = self._set_cut(g, members)
+            cut = self._set_cut(g, members)
+            cols, _, _, upper = cut
             if sum(values[c] for c in cols) > upper + 1e-6:
-                found.append(members)
+                found.append((members, cut))
         return found
 
 

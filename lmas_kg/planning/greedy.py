@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from lmas_kg.knowledge.case import Cell
 from lmas_kg.planning.instance import Instance, Solution, Station
-from lmas_kg.planning.problem import Operation, PlanningState, seconds, ticks
+from lmas_kg.planning.problem import Operation, StationKind, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 
 
@@ -46,13 +47,15 @@ def _pick_candidate(
 
 def _add_kept_stations(
     stations: list[_GStation],
-    state: PlanningState,
-    frozen: dict,
     inst: Instance,
     unit_type: dict[str, str],
+    unit_holder: dict[str, int | None],
+    unit_avail: dict[str, int],
 ) -> dict[str, int]:
-    """Append the stations a state keeps (formed or forming) to `stations`, as the greedy
-    schedulers see them; return each kept station's index by its id."""
+    """Append the stations the state keeps (formed or forming) to `stations`, as the greedy
+    schedulers see them, with their units held (standing) or released (dissolved); return
+    each kept station's index by its id."""
+    state, frozen = inst.problem.state, inst.problem.frozen
     sid_of: dict[str, int] = {}
     for fs in state.stations.values():
         sid_of[fs.id] = len(stations)
@@ -72,8 +75,58 @@ def _add_kept_stations(
             g.dissolve = ticks(fs.dissolve_s)
         elif not fs.accepts_new_work:
             g.dissolve = free_at
+        for u in g.units:
+            if g.dissolve is None:
+                unit_holder[u] = len(stations)
+            else:
+                unit_avail[u] = max(unit_avail[u], g.dissolve)
         stations.append(g)
     return sid_of
+
+
+def _cells_free(stations: list[_GStation], cells: list[Cell]) -> dict[Cell, int]:
+    """When each cell is free of the dissolved stations on it."""
+    free = {c: 0 for c in cells}
+    for g in stations:
+        if g.dissolve is not None:
+            free[g.cell] = max(free.get(g.cell, 0), g.dissolve)
+    return free
+
+
+def _ready_operations(inst: Instance, done: set[str]) -> list[Operation]:
+    """The operations not placed yet whose predecessors all are."""
+    prob = inst.problem
+    return [
+        prob.operation_by_id[o]
+        for a in prob.assemblies
+        for o in a.operations
+        if o not in done and all(q in done for q in a.predecessors[o])
+    ]
+
+
+def _best_standing(
+    stations: list[_GStation], kind_id: str, p: int, release: int, arrival
+) -> tuple | None:
+    """Among the standing stations of `kind_id`, the one where the operation ends soonest:
+    ((end, start), ("old", index, *how the assembly gets there)); `arrival(cell)` gives
+    (time the assembly can be there, or -1 if it cannot, *how)."""
+    best = None
+    for i, g in enumerate(stations):
+        if g.kind != kind_id or g.dissolve is not None or not g.accepts:
+            continue
+        arr, *how = arrival(g.cell)
+        if arr < 0:
+            continue
+        est = max(release, g.free_at, g.ready, arr)
+        key = (est + p, est)
+        if best is None or key < best[0]:
+            best = (key, ("old", i, *how))
+    return best
+
+
+def _sooner(a: tuple | None, b: tuple | None) -> tuple | None:
+    """The candidate with the smaller key; `a` on ties."""
+    return b if a is None or (b is not None and b[0] < a[0]) else a
 
 
 @dataclass
@@ -158,6 +211,67 @@ def _form_station(
     return i
 
 
+def _units_by_type(inst: Instance) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for u in inst.problem.units:
+        out.setdefault(u.equipment_type, []).append(u.id)
+    return out
+
+
+def _take_units(
+    kind: StationKind,
+    inst: Instance,
+    stations: list[_GStation],
+    unit_holder: dict[str, int | None],
+    unit_avail: dict[str, int],
+    by_type: dict[str, list[str]],
+    arrive: Callable[[str, str, int], int],
+) -> tuple[int, list[str], set[int]] | None:
+    """The units a new station of `kind` takes: per needed type the ones that can be there
+    soonest, free or in a standing station dissolved for them (`arrive(unit, type, free
+    at)` says when a unit is there). Returns (when the last is there, the units, the
+    stations to dissolve), or None when a type has too few units."""
+    chosen: list[str] = []
+    kills: set[int] = set()
+    f = inst.now
+    for e, n in kind.needs:
+        cands = []
+        for u in by_type.get(e, []):
+            h = unit_holder[u]
+            if h is None:
+                free = unit_avail[u]
+            else:
+                g = stations[h]
+                if g.frozen_id is not None and not g.accepts:
+                    continue
+                free = max(g.free_at, g.ready)
+            cands.append((arrive(u, e, free), h is not None, u, h))
+        if len(cands) < n:
+            return None
+        cands.sort()
+        for arr, _, u, h in cands[:n]:
+            chosen.append(u)
+            if h is not None:
+                kills.add(h)
+            f = max(f, arr)
+    return f, chosen, kills
+
+
+def _station_for(
+    choice: tuple,
+    stations: list[_GStation],
+    inst: Instance,
+    cell_free: dict[Cell, int],
+    unit_holder: dict[str, int | None],
+    unit_avail: dict[str, int],
+) -> int:
+    """The index of the chosen station: a standing one ("old", i, ...) or one formed now
+    ("new", type, cell, setup start, units, stations dissolved, ...)."""
+    if choice[0] == "old":
+        return choice[1]
+    return _form_station(stations, choice[1:6], inst, cell_free, unit_holder, unit_avail)
+
+
 def greedy(
     inst: Instance,
     rng: random.Random | None = None,
@@ -172,23 +286,13 @@ def greedy(
     respects the CP model's allowances, so it is a valid hint.
     """
     prob = inst.problem
-    state = prob.state
-    frozen = prob.frozen
     stations: list[_GStation] = []
     unit_type = {u.id: u.equipment_type for u in prob.units}
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
-    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
-    for idx, g in enumerate(stations):
-        for u in g.units:
-            if g.dissolve is None:
-                unit_holder[u] = idx
-            else:
-                unit_avail[u] = max(unit_avail[u], g.dissolve)
-    cell_free = {c: 0 for c in inst.cluster}
-    for g in stations:
-        if g.dissolve is not None:
-            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    by_type = _units_by_type(inst)
+    sid_of = _add_kept_stations(stations, inst, unit_type, unit_holder, unit_avail)
+    cell_free = _cells_free(stations, list(inst.cluster))
     tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
     tr_delta = inst.transporter_delta
 
@@ -210,32 +314,10 @@ def greedy(
 
     def formation(kind_id: str) -> tuple[int, list[str], set[int]] | None:
         """Earliest arrival of all units for a new station of `kind_id` (before the cell)."""
-        kind = prob.kind_by_id[kind_id]
-        chosen: list[str] = []
-        kills: set[int] = set()
-        f = inst.now
-        for e, n in kind.needs:
-            cands = []
-            for u, t in unit_type.items():
-                if t != e:
-                    continue
-                h = unit_holder[u]
-                if h is None:
-                    cands.append((unit_avail[u], 0, u, None))
-                else:
-                    g = stations[h]
-                    if g.frozen_id is not None and not g.accepts:
-                        continue
-                    cands.append((max(g.free_at, g.ready), 1, u, h))
-            if len(cands) < n:
-                return None
-            cands.sort()
-            for avail, _, u, h in cands[:n]:
-                chosen.append(u)
-                if h is not None:
-                    kills.add(h)
-                f = max(f, avail + inst.unit_delta[e])
-        return f, chosen, kills
+        return _take_units(
+            prob.kind_by_id[kind_id], inst, stations, unit_holder, unit_avail, by_type,
+            lambda u, e, free: free + inst.unit_delta[e],
+        )  # fmt: skip
 
     def pick_cell(f: int, kills: set[int], near: Cell | None) -> tuple[Cell, int, set[int]] | None:
         alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
@@ -269,30 +351,18 @@ def greedy(
             return stations[i].cell, max(f, t), {i}
         return best[1], best[2], best[3]
 
-    while True:
-        ready_ops: list[Operation] = []
-        for a in prob.assemblies:
-            for o in a.operations:
-                if o not in done and all(q in done for q in a.predecessors[o]):
-                    ready_ops.append(prob.operation_by_id[o])
-        if not ready_ops:
-            break
+    while ready_ops := _ready_operations(inst, done):
         forms: dict[str, tuple[int, list[str], set[int]] | None] = {}
         cands = []
         for op in ready_ops:
             best = None
             for kind_id, p in inst.p[op.id].items():
                 rel = inst.release[op.id]
-                for i, g in enumerate(stations):
-                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
-                        continue
-                    arr, ts = arrival(op.assembly, g.cell)
-                    if arr < 0:
-                        continue
-                    est = max(rel, g.free_at, g.ready, arr)
-                    key = (est + p, est)
-                    if best is None or key < best[0]:
-                        best = (key, ("old", i, ts))
+
+                def reach(cell: Cell, asm: str = op.assembly) -> tuple[int, int | None]:
+                    return arrival(asm, cell)
+
+                best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
                 if kind_id not in forms:
                     forms[kind_id] = formation(kind_id)
                 fm = forms[kind_id]
@@ -316,21 +386,8 @@ def greedy(
         if not cands:
             return None
         (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
-        (_, est), choice = best
-        if choice[0] == "old":
-            _, i, ts = choice
-            g = stations[i]
-        else:
-            _, kind_id, cell, f2, chosen, kills, ts = choice
-            i = _form_station(
-                stations,
-                (kind_id, cell, f2, chosen, kills),
-                inst,
-                cell_free,
-                unit_holder,
-                unit_avail,
-            )
-            g = stations[i]
+        i = _station_for(best[1], stations, inst, cell_free, unit_holder, unit_avail)
+        g = stations[i]
         # recompute the timing with the committed station (transporter may be the same)
         arr, ts = arrival(op.assembly, g.cell)
         est = max(inst.release[op.id], g.free_at, g.ready, arr)
@@ -363,7 +420,6 @@ def greedy_exact(
     """
     prob = inst.problem
     state = prob.state
-    frozen = prob.frozen
     cells = list(cells or inst.cluster)
     stations: list[_GStation] = []
     unit_type = {u.id: u.equipment_type for u in prob.units}
@@ -372,9 +428,7 @@ def greedy_exact(
     unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
     unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
     unit_seq: dict[str, list[int]] = {u.id: [] for u in prob.units}
-    by_type: dict[str, list[str]] = {}
-    for u in prob.units:
-        by_type.setdefault(u.equipment_type, []).append(u.id)
+    by_type = _units_by_type(inst)
     trip_cache: dict[tuple[str, Cell, Cell], int] = {}
 
     def trip(u: str, a: Cell, b: Cell) -> int:
@@ -383,20 +437,12 @@ def greedy_exact(
             trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
         return trip_cache[k]
 
-    sid_of = _add_kept_stations(stations, state, frozen, inst, unit_type)
+    sid_of = _add_kept_stations(stations, inst, unit_type, unit_holder, unit_avail)
     for idx, g in enumerate(stations):
-        for u in g.units:
+        for u in g.units:  # units: their latest kept station decides where they are
             unit_seq[u].append(idx)
             unit_pos[u] = g.cell
-            if g.dissolve is None:
-                unit_holder[u] = idx
-            else:
-                unit_avail[u] = max(unit_avail[u], g.dissolve)
-    # units: their latest frozen station decides where they are
-    cell_free = {c: 0 for c in cells}
-    for g in stations:
-        if g.dissolve is not None:
-            cell_free[g.cell] = max(cell_free.get(g.cell, 0), g.dissolve)
+    cell_free = _cells_free(stations, cells)
     tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
     tr_pos = {t.id: t.cell for t in prob.transporters}
     tr_speed = {t.id: t.speed_m_s for t in prob.transporters}
@@ -426,33 +472,12 @@ def greedy_exact(
                 best = (end, ts, t)
         return best
 
-    def formation(kind_id: str, c: Cell):
+    def formation(kind_id: str, c: Cell) -> tuple[int, list[str], set[int]] | None:
         """Earliest setup start at cell c, with the units and the stations to dissolve."""
-        kind = prob.kind_by_id[kind_id]
-        chosen: list[str] = []
-        kills: set[int] = set()
-        f = inst.now
-        for e, n in kind.needs:
-            cands = []
-            for u in by_type.get(e, []):
-                h = unit_holder[u]
-                if h is None:
-                    free = unit_avail[u]
-                else:
-                    g = stations[h]
-                    if g.frozen_id is not None and not g.accepts:
-                        continue
-                    free = max(g.free_at, g.ready)
-                cands.append((free + trip(u, unit_pos[u], c), h is not None, u, h))
-            if len(cands) < n:
-                return None
-            cands.sort()
-            for arr, _, u, h in cands[:n]:
-                chosen.append(u)
-                if h is not None:
-                    kills.add(h)
-                f = max(f, arr)
-        return f, chosen, kills
+        return _take_units(
+            prob.kind_by_id[kind_id], inst, stations, unit_holder, unit_avail, by_type,
+            lambda u, e, free: free + trip(u, unit_pos[u], c),
+        )  # fmt: skip
 
     def cell_time(c: Cell, f: int, kills: set[int], alive_cells: dict[Cell, int]) -> int | None:
         if c in alive_cells and alive_cells[c] not in kills:
@@ -463,14 +488,7 @@ def greedy_exact(
                 t = max(t, max(stations[i].free_at, stations[i].ready))
         return t
 
-    while True:
-        ready_ops: list[Operation] = []
-        for a in prob.assemblies:
-            for o in a.operations:
-                if o not in done and all(q in done for q in a.predecessors[o]):
-                    ready_ops.append(prob.operation_by_id[o])
-        if not ready_ops:
-            break
+    while ready_ops := _ready_operations(inst, done):
         alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
         forms: dict[tuple[str, Cell], tuple | None] = {}
         cands = []
@@ -479,16 +497,11 @@ def greedy_exact(
             here = asm_cell[op.assembly]
             for kind_id, p in inst.p[op.id].items():
                 rel = inst.release[op.id]
-                for i, g in enumerate(stations):
-                    if g.kind != kind_id or g.dissolve is not None or not g.accepts:
-                        continue
-                    arr, ts, tr = arrival(op.assembly, g.cell)
-                    if arr < 0:
-                        continue
-                    est = max(rel, g.free_at, g.ready, arr)
-                    key = (est + p, est)
-                    if best is None or key < best[0]:
-                        best = (key, ("old", i, ts, tr))
+
+                def reach(cell: Cell, asm: str = op.assembly) -> tuple[int, int | None, str | None]:
+                    return arrival(asm, cell)
+
+                best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
                 for c in cells:
                     if not tr_avail and here is not None and c != here:
                         continue
@@ -515,22 +528,11 @@ def greedy_exact(
             return None
         (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
         choice = best[1]
-        if choice[0] == "old":
-            i = choice[1]
-            g = stations[i]
-        else:
-            _, kind_id, cell, f2, chosen, kills, _, _ = choice
-            i = _form_station(
-                stations,
-                (kind_id, cell, f2, chosen, kills),
-                inst,
-                cell_free,
-                unit_holder,
-                unit_avail,
-            )
-            g = stations[i]
-            for u in chosen:
-                unit_pos[u] = cell
+        i = _station_for(choice, stations, inst, cell_free, unit_holder, unit_avail)
+        g = stations[i]
+        if choice[0] == "new":
+            for u in g.units:
+                unit_pos[u] = g.cell
                 unit_seq[u].append(i)
         arr, ts, tr = arrival(op.assembly, g.cell)
         est = max(inst.release[op.id], g.free_at, g.ready, arr)

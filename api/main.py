@@ -10,6 +10,7 @@ from anyio import to_thread
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 
 from api import errors
 from api.routes import (
@@ -71,7 +72,9 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
             if own:
                 svc.close()
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc from the package's own copies, not a CDN: the service
+    # runs on factory networks without internet access, like the operator page
+    app = FastAPIOffline(
         title="lmas-kg",
         version=__version__,
         summary="Knowledge-graph control service for Line-Less Mobile Assembly Systems",

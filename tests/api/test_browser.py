@@ -137,3 +137,17 @@ def test_violations_are_shown_to_the_operator(page):
     page.click("#order-form button")
     page.wait_for_selector("#job.error")
     assert "order-id-new" in page.text_content("#job")
+
+
+def test_api_docs_render_without_internet(page, ui_server: Server):
+    """Swagger UI at /docs comes from the server itself (no CDN): every request the page
+    makes goes to the server, and the operations of the OpenAPI document are listed."""
+    requested: list[str] = []
+    page.on("request", lambda r: requested.append(r.url))
+    page.goto(ui_server.url + "/docs")
+    page.wait_for_selector(".opblock-tag")
+    assert page.locator(".opblock").count() >= 20
+    assert "/orders" in page.text_content("#swagger-ui")
+    outside = [u for u in requested if not u.startswith(ui_server.url)]
+    assert outside == [], outside
+    shot(page, "api-docs.png")

@@ -211,6 +211,7 @@ def test_openapi_and_operator_page(server: Server):
         for path in paths:
             assert path in spec["paths"], path
         assert c.get("/docs").status_code == 200
+        assert c.get("/redoc").status_code == 200
         page = c.get("/")
         assert page.status_code == 200 and "pump-c1" in page.text
         assert c.get("/static/app.js").status_code == 200

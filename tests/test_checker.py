@@ -271,6 +271,9 @@ MUTATIONS: list[tuple[str, str, Mutation]] = [
                                                     20.0, 40.0, 40.0)),
                    s.equipment_moves.extend([PlannedMove("rt1_3", "S4", R, A, 0.0, 20.0),
                                              PlannedMove("rt3_2", "S4", R, A, 10.0, 20.0)]))),
+    ("station-abandoned", "S2, marked abandoned while forming, holds operations",
+     lambda f, s: setattr(_station(s, "S2"), "extra",
+                          {"abandoned": {"at_s": 20.0, "failed_units": ["rt1_2"]}})),
     ("unit-double-booked", "rt2_1 arrives at S3 while S1 still holds it",
      lambda f, s: _times(_move(s, "rt2_1", "S3"), 250.0, 270.0)),
     ("unit-release", "rt2_1 leaves S1 before it dissolves",
@@ -334,6 +337,18 @@ def test_spares_may_be_allowed_after_a_failure() -> None:
     schedule = valid_schedule()
     _replace_unit(schedule, "S3", "rt2_1", "rt2_S1", PlannedMove("rt2_S1", "S3", R, B, 310, 320))
     assert check_schedule(small_case(), schedule, allow_spares=True) == []
+
+
+def test_a_formation_abandoned_after_a_failure_is_valid_without_setup() -> None:
+    """A re-plan after a unit failed on its way to S4 at A lists S4 with the units that got
+    there: short of its type's equipment, never set up, no work; the unit rules still hold."""
+    schedule = valid_schedule()
+    abandoned = {"abandoned": {"at_s": 5.0, "failed_units": ["rt1_3"]}}
+    schedule.stations.append(PlannedStation("S4", "ST2", A, ["rt3_2"], 10.0, 10.0, 10.0, abandoned))
+    schedule.equipment_moves.append(PlannedMove("rt3_2", "S4", R, A, 0.0, 10.0))
+    assert check_schedule(small_case(), schedule) == []
+    _station(schedule, "S4").dissolve_s = 25.0  # still there when S1's units arrive
+    assert {v.rule for v in check_schedule(small_case(), schedule)} == {"cell-shared"}
 
 
 # Chains of legs between two consecutive operations of an assembly (module doc of the

@@ -195,6 +195,39 @@ def test_a_failure_while_the_station_forms_is_a_resetup(case_dir, at):
     assert ("SETUP", "Station_FAILURE") in chain and ("FAILURE", "Station_IN_SETUP") in chain
 
 
+@pytest.mark.parametrize(
+    ("unit", "at"),
+    [
+        ("rt1_1", 5.0),  # SH_1: the failed unit on its way, rt2_1 not left yet
+        ("rt2_1", 5.0),  # SH_1: rt2_1 not left yet, rt1_1 on its way
+        ("rt1_2", 5.0),  # SH_2: its only unit on its way
+        ("rt1_1", 30.0),  # SH_1: both there, setting up
+        ("rt2_1", 45.0),
+    ],
+)
+def test_reorganization_while_the_first_stations_form(case_dir, unit, at):
+    store, case, rec = run(case_dir, f"{unit}@t={at}:REORGANIZATION")
+    audit(store, case, rec)  # valid, every operation once, every transition allowed
+    (d,) = rec.disruptions
+    assert d["strategy"] == "REORGANIZATION" and d["while"] == "station forming"
+    old = {s.id: s for s in Schedule.read(SCHEDULE).stations}
+    failing = next(s for s in old.values() if unit in s.equipment and s.setup_start_s >= 20.0)
+    executed = {s.id: s for s in rec.executed.stations}
+    # the abandoned formation: only the sound units that reached it, no work, no setup
+    gone = executed.get(failing.id)
+    if gone is not None:
+        assert gone.extra["abandoned"]["failed_units"] == [unit]
+        assert unit not in gone.equipment and gone.equipment
+        assert gone.setup_start_s == gone.ready_s == gone.dissolve_s >= at
+        assert not [o for o in rec.executed.operations if o.station == failing.id]
+    # the failed unit serves no station after the failure; new stations get new names
+    for s in rec.executed.stations:
+        if s.setup_start_s > at:
+            assert unit not in s.equipment
+        if s.id in old and s.id != failing.id and "abandoned" not in s.extra:
+            assert s.station_type == old[s.id].station_type and s.cell == old[s.id].cell
+
+
 def test_auto_predicts_both_and_takes_the_earlier(case_dir):
     store, case, rec = run(case_dir, "rt1_1@AH-0-OP-X_1:AUTO")
     audit(store, case, rec)

@@ -10,6 +10,11 @@ rules of planning.md (with `allow_spares=True`):
   resetup) starts then. Operations after the failure are on the re-formed station;
 - a station whose setup was interrupted lists the units it was finally set up with; the
   failed unit's arrival there, if any, is dropped;
+- a station still forming when a reorganisation replaced the plan is *abandoned*
+  (`abandoned: {at_s, failed_units}`): it lists the sound units that reached its cell,
+  holds no work, and its setup start, ready and dissolve times are when they were
+  released there (`PlanningState.from_schedule`; the checker exempts it from the setup
+  rules); the failed unit's trip there is dropped;
 - a unit that reached a cell still held by a late station waited outside it: its move is
   recorded as leaving that much later (the rules allow waiting before leaving).
 """

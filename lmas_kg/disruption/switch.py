@@ -608,6 +608,7 @@ class SwitchMechanism:
                 end
                 for mv, (_, end) in self.world.moves.items()
                 if end is not None
+                and mv in self.system.local.moves
                 and self.system.local.moves[mv].unit == spare_iri
                 and self.system.local.moves[mv].station == e.station
             ),
@@ -724,10 +725,12 @@ class SwitchMechanism:
         system = self.system
         self.busy_until = None
         local = system.local
+        abandoned = {s.id for s in self.schedule.stations if "abandoned" in s.extra}
         for h in replanned:
             st = local.station_of_holon.get(h)
-            failed_here = st is not None and any(
-                _id(u) in self.failed for u in local.stations[st].members
+            failed_here = st is not None and (
+                local.stations[st].id in abandoned
+                or any(_id(u) in self.failed for u in local.stations[st].members)
             )
             if st is not None and not failed_here:
                 self._fire(h, "station", "IDLE", "update_schedule(): reorganised plan")

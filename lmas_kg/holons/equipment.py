@@ -145,7 +145,8 @@ def register(system: HolonSystem) -> None:
             for move in local.stations[local.station_of_holon[e.holon]].moves:
                 try_move(system, move)
         elif e.kind == "station" and e.to_state == STATION_RESOLVED:
-            cell = local.stations[local.station_of_holon[e.holon]].cell
+            st = local.station_of_holon.get(e.holon)  # None: a station the plan dropped
+            cell = local.stations[st].cell if st is not None else None
             for move in system.waiting_arrivals.pop(cell, []):
                 try_arrive(system, move)
         elif e.kind == "equipment" and e.to_state == EQUIPMENT_IDLE:

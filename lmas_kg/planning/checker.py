@@ -35,6 +35,11 @@ Interpretations the rules leave open, decided here once:
   transport, but a round trip (at least two legs, A -> B -> A) is accepted as a chain that
   ends at the right cell; a lone transport there is `transport-extra`, as is any transport
   outside every window.
+* An *abandoned* station (`"abandoned": {"at_s", "failed_units"}`, written by a
+  re-plan when a unit failed while the station was still forming) was never ready: it lists
+  the units that reached its cell, holds no operation (`station-abandoned`), and its
+  setup start, ready and dissolve times are all when the last of them was there. It is
+  exempt from the equipment-count and setup rules; the cell, move and unit rules hold.
 * Spare equipment types are not used in a plan (a spare in a station counts as the type it
   replaces for the equipment-count rule, and is reported as `spare-used`), unless
   `allow_spares=True` (plans made after a failure).
@@ -94,6 +99,7 @@ RULES: dict[str, str] = {
     "station-ready": "ready_s = setup_start_s + setup_time_s (rule 3)",
     "station-window": "a station's operations start no earlier than it is ready (rule 3)",
     "station-dissolve": "a station dissolves at or after its last operation's end (rule 3)",
+    "station-abandoned": "a station abandoned while forming holds no operations",
     "station-overlap": "the operations of one station do not overlap (rule 3, SA11)",
     "cell-allowed": "a station stands on an allowed station cell (inputs: station_cells)",
     "cell-shared": "stations with overlapping lifetimes never share a cell (rule 3, SA09)",
@@ -250,6 +256,10 @@ class _Context:
         for ops in out.values():
             ops.sort(key=lambda o: (o.start, o.end))
         return out
+
+    def formed(self) -> list[PlannedStation]:
+        """The stations that were (or are to be) set up: all but abandoned ones."""
+        return [st for st in self.stations.values() if "abandoned" not in st.extra]
 
     def arrivals(self, station: PlannedStation) -> list[float]:
         return [
@@ -417,7 +427,7 @@ def check_order_release(ctx: _Context) -> Iterator[ScheduleViolation]:
 
 
 def check_station_equipment(ctx: _Context) -> Iterator[ScheduleViolation]:
-    for st in ctx.stations.values():
+    for st in ctx.formed():
         counted: Counter[str] = Counter()
         complete = True
         for unit_id in st.equipment:
@@ -467,7 +477,7 @@ def check_station_moves(ctx: _Context) -> Iterator[ScheduleViolation]:
 
 
 def check_station_setup_start(ctx: _Context) -> Iterator[ScheduleViolation]:
-    for st in ctx.stations.values():
+    for st in ctx.formed():
         arrivals = ctx.arrivals(st)
         if arrivals and ctx.differ(st.setup_start_s, max(arrivals)):
             yield _v(
@@ -479,7 +489,7 @@ def check_station_setup_start(ctx: _Context) -> Iterator[ScheduleViolation]:
 
 
 def check_station_ready(ctx: _Context) -> Iterator[ScheduleViolation]:
-    for st in ctx.stations.values():
+    for st in ctx.formed():
         stype = ctx.station_type(st)
         if stype is not None and ctx.differ(st.ready_s, st.setup_start_s + stype.setup_time_s):
             yield _v(
@@ -500,6 +510,14 @@ def check_station_window(ctx: _Context) -> Iterator[ScheduleViolation]:
                     op.record.id,
                     f"starts at {_t(op.start)}, station {st_id} is ready at {_t(st.ready_s)}",
                 )
+
+
+def check_station_abandoned(ctx: _Context) -> Iterator[ScheduleViolation]:
+    by_station = ctx.ops_by_station()
+    for st in ctx.stations.values():
+        if "abandoned" in st.extra and by_station.get(st.id):
+            ops = ", ".join(op.record.id for op in by_station[st.id])
+            yield _v("station-abandoned", st.id, f"abandoned while forming, yet holds {ops}")
 
 
 def check_station_dissolve(ctx: _Context) -> Iterator[ScheduleViolation]:
@@ -876,6 +894,7 @@ _CHECKS: tuple[Check, ...] = (
     check_station_setup_start,
     check_station_ready,
     check_station_window,
+    check_station_abandoned,
     check_station_dissolve,
     check_station_overlap,
     check_cell_allowed,

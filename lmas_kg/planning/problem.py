@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 from lmas_kg.knowledge.case import Case, Cell
-from lmas_kg.planning.schedule import Schedule
+from lmas_kg.planning.schedule import PlannedStation, Schedule
 
 TICKS_PER_S = 10  # engines work in 0.1 s ticks
 
@@ -176,6 +176,9 @@ class FrozenStation:
     ready_s: float
     dissolve_s: float | None  # None: still standing; dissolves when the plan says
     accepts_new_work: bool = True  # False when one of its units failed
+    # a formation a failure abandoned before any work: the units that set out for it
+    # (`equipment`, the failed ones left out) are released at its cell when they are there
+    abandoned_by: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -200,6 +203,8 @@ class PlanningState:
     - `stranded`: assemblies carried to a station that then failed, with the cell where
       they wait, since when, and the transporter that brought them (the disruption layer
       sends them on from there).
+    - `station_ids`: the ids of every station of the plan the state comes from; a new
+      station never takes one (their holons have a history, even when not kept).
     """
 
     now_s: float = 0.0
@@ -209,6 +214,7 @@ class PlanningState:
     failed_units: frozenset[str] = frozenset()
     history: Schedule | None = None
     stranded: dict[str, tuple[Cell, float, str]] = field(default_factory=dict)
+    station_ids: frozenset[str] = frozenset()
 
     @property
     def is_empty(self) -> bool:
@@ -225,9 +231,12 @@ class PlanningState:
         operation's station holds a failed unit: then the assembly is `stranded` at that
         cell. Kept: stations with a frozen operation or with a unit already on its way; a
         kept station holding a failed unit takes no new work and dissolves when its running
-        operation ends (SA21). The history holds the begun transports and every move of a
-        kept station's units, also of a unit that has not left yet (the planner emits no
-        moves for kept stations, so it would never arrive otherwise).
+        operation ends (SA21). A station still forming when one of its units failed (no
+        operation there yet) is abandoned: it is kept only for the units that already set
+        out for it, which are released at its cell once there (`abandoned_by`); the others
+        never leave. The history holds the begun transports and every move of a kept
+        station's units, also of a unit that has not left yet (the planner emits no moves
+        for kept stations, so it would never arrive otherwise).
         """
         failed = frozenset(failed_units)
         frozen, stranded = _frozen_operations(schedule, now_s, failed)
@@ -242,9 +251,18 @@ class PlanningState:
             solve_time_s=0.0,
             solver={},
             transports=[t for t in schedule.transports if t.start_s < now_s],
-            equipment_moves=[m for m in schedule.equipment_moves if m.station in stations],
+            equipment_moves=[
+                m
+                for m in schedule.equipment_moves
+                if m.station in stations
+                and (
+                    not stations[m.station].abandoned_by
+                    or m.equipment in stations[m.station].equipment
+                )
+            ],
         )
-        return cls(now_s, frozen, stations, positions, failed, history, stranded)
+        ids = frozenset(s.id for s in schedule.stations)
+        return cls(now_s, frozen, stations, positions, failed, history, stranded, ids)
 
 
 def _frozen_operations(
@@ -286,6 +304,11 @@ def _kept_stations(
         if s.id not in used and s.id not in moving:
             continue
         has_failed = bool(failed & set(s.equipment))
+        if has_failed and s.id not in used and s.ready_s > now_s:  # still forming
+            abandoned = _abandoned(schedule, s, now_s, failed)
+            if abandoned is not None:
+                stations[s.id] = abandoned
+            continue
         last_end = max((f.end_s for f in frozen.values() if f.station == s.id), default=s.ready_s)
         dissolve: float | None = None
         if s.dissolve_s < now_s:
@@ -303,6 +326,26 @@ def _kept_stations(
             accepts_new_work=not has_failed,
         )
     return stations
+
+
+def _abandoned(
+    schedule: Schedule, s: PlannedStation, now_s: float, failed: frozenset[str]
+) -> FrozenStation | None:
+    """The station `s`, still forming when a unit of it failed, as abandoned (see
+    `PlanningState.from_schedule`); None when no sound unit had set out for it."""
+    begun = [
+        m
+        for m in schedule.equipment_moves
+        if m.station == s.id and m.start_s < now_s and m.equipment not in failed
+    ]
+    if not begun:
+        return None
+    there = max(now_s, *(m.end_s for m in begun))
+    units = tuple(dict.fromkeys(m.equipment for m in begun))
+    return FrozenStation(
+        s.id, s.station_type, tuple(s.cell), units, there, there, there,
+        accepts_new_work=False, abandoned_by=tuple(sorted(failed & set(s.equipment))),
+    )  # fmt: skip
 
 
 def _free_positions(

@@ -79,7 +79,7 @@ def realise(
         unit_seq = unit_sequences
     # station ids: keep frozen ids, number new ones after them in setup order
     ids: dict[int, str] = {}
-    taken = {fs for fs in fstations}
+    taken = set(fstations) | state.station_ids
     n = 1
     for i in sorted(range(len(sol.stations)), key=lambda i: (sol.stations[i].setup, i)):
         st = sol.stations[i]
@@ -93,16 +93,18 @@ def realise(
     planned_st = []
     for i, st in enumerate(sol.stations):
         kind = prob.kind_by_id[st.kind]
+        extra = {}
         if st.frozen_id is not None:
             fs = fstations[st.frozen_id]
             setup_s, ready_s = fs.setup_start_s, fs.ready_s
+            if fs.abandoned_by:
+                extra = {"abandoned": {"at_s": state.now_s, "failed_units": list(fs.abandoned_by)}}
         else:
             setup_s = seconds(st.setup)
             ready_s = setup_s + kind.setup_s
+        units = list(station_units[i])
         planned_st.append(
-            PlannedStation(
-                ids[i], st.kind, st.cell, list(station_units[i]), setup_s, ready_s, dissolve_s[i]
-            )
+            PlannedStation(ids[i], st.kind, st.cell, units, setup_s, ready_s, dissolve_s[i], extra)
         )
     for mv in moves:
         mv.station = ids[int(mv.station[1:])]

@@ -23,7 +23,7 @@ from lmas_kg.planning.schedule import (
     Schedule,
 )
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.simulation.physics import cell_of
+from lmas_kg.simulation.physics import StationRecord, cell_of
 
 
 def _id(iri: str) -> str:
@@ -70,6 +70,16 @@ class ExecutionRecord:
         return path
 
 
+def _abandoned(s: PlannedStation, rec: StationRecord, arrivals: list[float]) -> PlannedStation:
+    """A formation a failure abandoned: the units that reached its cell, never ready; it
+    ends (setup start = ready = dissolve) when the last of them was there or when the new
+    plan dissolved it, whichever is later (planning/checker.py exempts it from the setup
+    rules)."""
+    members = [u for u in s.equipment if any(_id(m) == u for m in rec.members)]
+    end = max([s.dissolve_s, *arrivals, *([rec.dissolve] if rec.dissolve is not None else [])])
+    return PlannedStation(s.id, s.station_type, s.cell, members, end, end, end, s.extra)
+
+
 def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
     """What really happened so far, in the schedule JSON's shape (finished activities only)."""
     local, world = ex.system.local, ex.world
@@ -94,6 +104,15 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
     stations = []
     for s in plan.stations:
         rec = world.stations.get(_station_iri(local, s.id))
+        if "abandoned" in s.extra and rec is not None and rec.members:
+            iri = _station_iri(local, s.id)
+            arrived = [
+                e
+                for m, (_, e) in world.moves.items()
+                if m in local.moves and local.moves[m].station == iri
+            ]
+            stations.append(_abandoned(s, rec, [e for e in arrived if e is not None]))
+            continue
         if rec is None or rec.setup_start is None or rec.ready is None:
             continue
         members = [u for u in s.equipment if any(_id(m) == u for m in rec.members)]
@@ -105,8 +124,8 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
         )
     moves = []
     for iri, (start, end) in sorted(world.moves.items(), key=lambda kv: (kv[1][0], kv[0])):
-        m = local.moves[iri]
-        if end is not None:
+        m = local.moves.get(iri)  # None: a failed unit's trip to a formation it abandoned
+        if m is not None and end is not None:
             moves.append(
                 PlannedMove(
                     _id(m.unit),

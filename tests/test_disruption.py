@@ -9,6 +9,7 @@ operation is executed exactly once, and every transition in the event log is all
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -226,6 +227,50 @@ def test_reorganization_while_the_first_stations_form(case_dir, unit, at):
             assert unit not in s.equipment
         if s.id in old and s.id != failing.id and "abandoned" not in s.extra:
             assert s.station_type == old[s.id].station_type and s.cell == old[s.id].cell
+
+
+@pytest.mark.parametrize(
+    "failures",
+    [
+        # SH_2 abandoned (its only unit failed on the way), then a second re-plan: its new
+        # stations must not take the id SH_2 again (that holon is RESOLVED)
+        ("rt1_2@t=5:REORGANIZATION", "rt2_2@t=145:REORGANIZATION"),
+        # SH_1 abandoned with rt2_1 in it; the second re-plan keeps it as it was
+        ("rt1_1@t=45:REORGANIZATION", "rt1_3@t=240:REORGANIZATION"),
+        ("rt2_1@t=25:LOCAL_FIX", "rt1_1@t=500:REORGANIZATION"),
+    ],
+)
+def test_a_second_reorganization_after_an_abandoned_formation(case_dir, failures):
+    store, case, rec = run(case_dir, *failures)
+    audit(store, case, rec)
+    assert [d["strategy"] for d in rec.disruptions] == ["REORGANIZATION", "REORGANIZATION"]
+    ids = [s.id for s in rec.executed.stations]
+    assert len(ids) == len(set(ids))
+
+
+def test_the_only_unit_of_a_station_with_no_work_left_fails(case_dir):
+    # rt1_2 fails at 300 s while SH_2 (its only unit) runs its last operation, X_3 of AH-0
+    # (280-360): SA21 lets X_3 finish; nothing is left there, so no spare is called
+    store, case, rec = run(case_dir, "rt1_2@t=300:LOCAL_FIX")
+    audit(store, case, rec)
+    (d,) = rec.disruptions
+    assert d["strategy"] == "LOCAL_FIX" and d["replacement"] is None and d["at_s"] == 360.0
+    sh2 = next(s for s in rec.executed.stations if s.id == "SH_2")
+    assert sh2.equipment == ["rt1_2"] and sh2.extra["failed_unit"] == "rt1_2"
+    assert rec.executed_completion_s == 590.0  # nothing else slips
+
+
+@pytest.mark.parametrize(
+    ("spec", "says"),
+    [
+        ("T_1@t=5:AUTO", "T_1 is a transporter"),
+        ("rt9_9@t=5:AUTO", "no equipment unit 'rt9_9'"),
+        ("rt1_1@AH-7-OP-X_1:AUTO", "No planned operation 'AH-7-OP-X_1'"),
+    ],
+)
+def test_a_failure_that_cannot_happen_is_refused(case_dir, spec, says):
+    with pytest.raises(FailureSpecError, match=re.escape(says)):
+        run(case_dir, spec)
 
 
 def test_auto_predicts_both_and_takes_the_earlier(case_dir):

@@ -259,7 +259,13 @@ async function refreshHolons() {
 async function fillUnits() {
   const res = await api("GET", "/knowledge");
   if (!res.ok) return;
-  const units = (res.data["assembly_equipment.json"] || []).map((u) => u.id);
+  // station equipment only: the service refuses transporter failures (not modelled)
+  const transporters = new Set(
+    (res.data["assembly_equipment_type.json"] || []).filter((t) => t.kind === "transporter").map((t) => t.id),
+  );
+  const units = (res.data["assembly_equipment.json"] || [])
+    .filter((u) => !transporters.has(u.equipment_type))
+    .map((u) => u.id);
   const select = $("fail-unit");
   const was = select.value;
   select.replaceChildren(...units.map((u) => new Option(u, u)));

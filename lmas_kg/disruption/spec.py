@@ -63,3 +63,33 @@ def parse_failure(text: str) -> FailureSpec:
             raise FailureSpecError(f"negative time in failure {text!r}")
         return FailureSpec(unit, at, None, strategy)
     return FailureSpec(unit, None, where, strategy)
+
+
+def unit_problem(case, unit_id: str) -> tuple[str, str, str] | None:
+    """Why unit `unit_id` cannot fail in this case, as (where, rule, message), or None: it
+    must be an equipment unit of the case, and not a transporter (failures are those of
+    station equipment, thesis UC2; a transporter failing is not modelled)."""
+    units = {u.id: u for u in case.equipment}
+    unit = units.get(unit_id)
+    if unit is None:
+        known = ", ".join(units)
+        return "/unit", "unit-known", f"There is no equipment unit {unit_id!r} ({known})."
+    kind = next((t for t in case.equipment_types if t.id == unit.equipment_type), None)
+    if kind is not None and kind.is_transporter:
+        return (
+            "/unit",
+            "unit-kind",
+            f"{unit_id} is a transporter: failures are injected on station equipment "
+            "(robots, fixtures, tools, spares); transporter failures are not modelled.",
+        )
+    return None
+
+
+def check_failure(case, schedule, spec: FailureSpec) -> None:
+    """`FailureSpecError` unless `spec` names a unit that can fail (`unit_problem`) and, if
+    at the end of an operation, a planned one."""
+    problem = unit_problem(case, spec.unit)
+    if problem is not None:
+        raise FailureSpecError(problem[2])
+    if spec.operation is not None and spec.operation not in {o.id for o in schedule.operations}:
+        raise FailureSpecError(f"No planned operation {spec.operation!r}.")

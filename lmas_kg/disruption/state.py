@@ -16,7 +16,6 @@ of the form new >= frozen.
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable
 
 from lmas_kg import namespaces as ns
 from lmas_kg.holons.sparql import render, value
@@ -76,6 +75,8 @@ def as_executed(
             o.end_s = o.start_s + dur
     # stations: as formed (setup begun), or planned no earlier than now
     for s in out.stations:
+        if "abandoned" in s.extra:  # never formed: its times are when its units got there
+            continue
         rec = world.stations.get(_station_iri(s.id))
         setup = s.ready_s - s.setup_start_s
         if rec is not None and rec.setup_start is not None:
@@ -99,20 +100,6 @@ def as_executed(
     out.makespan_s = max(ends) if ends else None
     out.status = "executing"
     return out
-
-
-def planning_state(
-    case: Case,
-    ex,
-    plan: Schedule,
-    move_iris: list[str],
-    transport_iris: list[str],
-    now: float,
-    failed_units: Iterable[str],
-) -> tuple[PlanningState, Schedule]:
-    """The planner's state at `now` (just after the failure) and the as-executed plan."""
-    executed = as_executed(ex, plan, move_iris, transport_iris, now)
-    return PlanningState.from_schedule(case, executed, now + EPS_S, failed_units), executed
 
 
 def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:

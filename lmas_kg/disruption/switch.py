@@ -27,6 +27,7 @@ free spare a local fix is impossible: the SMH says so and reorganises.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,7 +43,7 @@ from lmas_kg.disruption.plan_store import (
     render,
     store_plan,
 )
-from lmas_kg.disruption.spec import FailureSpec
+from lmas_kg.disruption.spec import FailureSpec, check_failure
 from lmas_kg.disruption.state import (
     EPS_S,
     as_executed,
@@ -136,6 +137,8 @@ class SwitchMechanism:
         self.ex = ex
         self.case = ex.case
         self.original = copy.deepcopy(schedule)
+        for spec in failures:
+            check_failure(ex.case, schedule, spec)
         self.specs: list[FailureSpec] = list(failures)
         self.replan_limit_s = replan_limit_s
         self.predict_limit_s = predict_limit_s
@@ -194,7 +197,8 @@ class SwitchMechanism:
             self.clock.at(at, self._trigger, spec)
 
     def add(self, spec: FailureSpec) -> None:
-        """Inject one more failure (API, operator)."""
+        """Inject one more failure (API, operator); `FailureSpecError` if it cannot be."""
+        check_failure(self.case, self.original, spec)
         self.specs.append(spec)
         self._arm_spec(spec)
 
@@ -482,14 +486,15 @@ class SwitchMechanism:
 
     def _local_fix(self, ctx: _Context, spare: str, delay: float) -> None:
         self.decisions.append(Decision("LOCAL_FIX", delay_s=delay))
-        ctx.entry["replacement"] = spare
-        self.system.store.update(
-            render(
-                "record_replacement",
-                disruption=iri(ctx.entry["iri"]),
-                spare=iri(ns.instance_iri("equipment", spare)),
+        if self._resetup(ctx) or self._still_to_join(ctx.unit, self._station_id(ctx)):
+            ctx.entry["replacement"] = spare
+            self.system.store.update(
+                render(
+                    "record_replacement",
+                    disruption=iri(ctx.entry["iri"]),
+                    spare=iri(ns.instance_iri("equipment", spare)),
+                )
             )
-        )
         if delay > 0:
             ctx.entry["decision_delay_s"] = round(delay, 6)
             self.busy_until = max(self.busy_until or 0.0, ctx.t + delay)
@@ -506,13 +511,9 @@ class SwitchMechanism:
         f = ctx.unit
         spare_iri = ns.instance_iri("equipment", spare)
         spare_cell = cell_of(world.where[spare_iri])
-        st_id = None if ctx.station is None else system.local.stations[ctx.station].id
-        resetup = ctx.station is not None and (ctx.has_work or ctx.kind == "forming")
-        later = {  # the stations f was still to join: the spare takes its place there
-            m.station
-            for i, m in enumerate(sched.equipment_moves)
-            if m.equipment == f and moves[i] not in system.started and m.station != st_id
-        }
+        st_id = self._station_id(ctx)
+        resetup = self._resetup(ctx)
+        later = self._still_to_join(f, st_id)  # the spare takes f's place there
         for s in sched.stations:
             if s.id == st_id:
                 s.equipment = (
@@ -593,6 +594,25 @@ class SwitchMechanism:
                 }
             )
 
+    def _station_id(self, ctx: _Context) -> str | None:
+        return None if ctx.station is None else self.system.local.stations[ctx.station].id
+
+    @staticmethod
+    def _resetup(ctx: _Context) -> bool:
+        """Does the failed unit's station set up again with the spare (work left, or still
+        forming)?"""
+        return ctx.station is not None and (ctx.has_work or ctx.kind == "forming")
+
+    def _still_to_join(self, unit_id: str, station_id: str | None) -> set[str]:
+        """The stations (ids) the unit was still to join, besides `station_id`."""
+        return {
+            m.station
+            for i, m in enumerate(self.schedule.equipment_moves)
+            if m.equipment == unit_id
+            and self.move_iris[i] not in self.system.started
+            and m.station != station_id
+        }
+
     def _after_setup(self, e: SetupDone) -> None:
         ctx = self.local_fixes.pop(e.station, None)
         if ctx is None:
@@ -644,6 +664,10 @@ class SwitchMechanism:
 
         executed = as_executed(self.ex, self.schedule, self.move_iris, self.transport_iris, now)
         state = PlanningState.from_schedule(self.case, executed, now + EPS_S, self.failed)
+        # no new station takes the id of one in an earlier plan: its holon has a history
+        earlier = [self.original, *(s for _, s in self.superseded)]
+        named = {st.id for plan in earlier for st in plan.stations}
+        state = dataclasses.replace(state, station_ids=state.station_ids | named)
         t0 = time.perf_counter()
         new = plan(
             self.case, time_limit_s=limit_s, threads=self.threads, state=state, seed=self.seed

@@ -36,6 +36,8 @@ def read_local_schedules(system: HolonSystem) -> LocalSchedules:
                 _f(r, "setupStart"), _f(r, "ready"), _f(r, "dissolve"),
             )  # fmt: skip
             local.station_of_holon[value(r["holon"])] = st
+        if r["unit"] is None:
+            continue
         local.stations[st].members.append(value(r["unit"]))
         local.stations[st].member_holons.append(value(r["unitHolon"]))
         local.unit_holon[value(r["unit"])] = value(r["unitHolon"])

@@ -176,9 +176,9 @@ class FrozenStation:
     ready_s: float
     dissolve_s: float | None  # None: still standing; dissolves when the plan says
     accepts_new_work: bool = True  # False when one of its units failed
-    # a formation a failure abandoned before any work: the units that set out for it
-    # (`equipment`, the failed ones left out) are released at its cell when they are there
-    abandoned_by: tuple[str, ...] = ()
+    # a formation a failure abandoned before any work, (when, the failed units): the units
+    # that set out for it (`equipment`) are released at its cell when they are there
+    abandoned: tuple[float, tuple[str, ...]] | None = None
 
 
 @dataclass(frozen=True)
@@ -233,7 +233,7 @@ class PlanningState:
         kept station holding a failed unit takes no new work and dissolves when its running
         operation ends (SA21). A station still forming when one of its units failed (no
         operation there yet) is abandoned: it is kept only for the units that already set
-        out for it, which are released at its cell once there (`abandoned_by`); the others
+        out for it, which are released at its cell once there (`abandoned`); the others
         never leave. The history holds the begun transports and every move of a kept
         station's units, also of a unit that has not left yet (the planner emits no moves
         for kept stations, so it would never arrive otherwise).
@@ -256,7 +256,7 @@ class PlanningState:
                 for m in schedule.equipment_moves
                 if m.station in stations
                 and (
-                    not stations[m.station].abandoned_by
+                    stations[m.station].abandoned is None
                     or m.equipment in stations[m.station].equipment
                 )
             ],
@@ -303,6 +303,9 @@ def _kept_stations(
     for s in schedule.stations:
         if s.id not in used and s.id not in moving:
             continue
+        if "abandoned" in s.extra:  # by an earlier re-plan: as it was
+            stations[s.id] = _abandoned_before(s)
+            continue
         has_failed = bool(failed & set(s.equipment))
         if has_failed and s.id not in used and s.ready_s > now_s:  # still forming
             abandoned = _abandoned(schedule, s, now_s, failed)
@@ -344,7 +347,16 @@ def _abandoned(
     units = tuple(dict.fromkeys(m.equipment for m in begun))
     return FrozenStation(
         s.id, s.station_type, tuple(s.cell), units, there, there, there,
-        accepts_new_work=False, abandoned_by=tuple(sorted(failed & set(s.equipment))),
+        accepts_new_work=False, abandoned=(now_s, tuple(sorted(failed & set(s.equipment)))),
+    )  # fmt: skip
+
+
+def _abandoned_before(s: PlannedStation) -> FrozenStation:
+    note = s.extra["abandoned"]
+    return FrozenStation(
+        s.id, s.station_type, tuple(s.cell), tuple(s.equipment), s.setup_start_s, s.ready_s,
+        s.dissolve_s, accepts_new_work=False,
+        abandoned=(float(note["at_s"]), tuple(note["failed_units"])),
     )  # fmt: skip
 
 

@@ -97,8 +97,9 @@ def realise(
         if st.frozen_id is not None:
             fs = fstations[st.frozen_id]
             setup_s, ready_s = fs.setup_start_s, fs.ready_s
-            if fs.abandoned_by:
-                extra = {"abandoned": {"at_s": state.now_s, "failed_units": list(fs.abandoned_by)}}
+            if fs.abandoned is not None:
+                at_s, failed = fs.abandoned
+                extra = {"abandoned": {"at_s": at_s, "failed_units": list(failed)}}
         else:
             setup_s = seconds(st.setup)
             ready_s = setup_s + kind.setup_s

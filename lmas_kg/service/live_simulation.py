@@ -181,6 +181,7 @@ class Simulation:
         or an operation id (at its end). A paused simulation handles a failure that is due
         at once; a running one as it gets there."""
         from lmas_kg.disruption import STRATEGIES, FailureSpec
+        from lmas_kg.disruption.spec import unit_problem
 
         with self.lock:
             ex = self._ensure()
@@ -194,10 +195,9 @@ class Simulation:
             def bad(location: str, rule: str, message: str) -> None:
                 violations.append(Violation("request", location, rule, message))
 
-            units = [u.id for u in ex.case.equipment]
-            if unit not in units:
-                known = ", ".join(units)
-                bad("/unit", "unit-known", f"There is no equipment unit {unit!r} ({known}).")
+            problem = unit_problem(ex.case, unit)
+            if problem is not None:
+                bad(*problem)
             strategy = str(strategy).strip().upper()
             strategy = {"LF": "LOCAL_FIX", "RO": "REORGANIZATION"}.get(strategy, strategy)
             if strategy not in STRATEGIES:

@@ -122,6 +122,8 @@ def test_operator_page_case_order_gantt_and_holons(page):
     if disabled is not None:
         assert "not available" in page.text_content("#disruption-status")
     else:
+        offered = page.locator("#fail-unit option").all_text_contents()
+        assert "rt1_1" in offered and "TRANSPORTER_1" not in offered  # station equipment only
         page.select_option("#fail-unit", "rt1_1")
         page.select_option("#fail-strategy", "LOCAL_FIX")
         page.click("#disruption-form button")

@@ -349,6 +349,9 @@ def test_failure_at_the_end_of_an_operation_and_bad_requests(pump_server: Server
             "strategy-known",
         }
         assert all(v["file"] == "request" for v in body["violations"])
+        body = assert_problem(c.post("/disruptions", json={"unit": "TRANSPORTER_1", "at": 5}), 422)
+        assert [v["rule"] for v in body["violations"]] == ["unit-kind"]
+        assert "transporter" in body["violations"][0]["message"]
         assert_problem(c.post("/disruptions", json={"unit": "rt1_1", "at": -3}), 422)
         assert_problem(c.post("/disruptions", json={"at": 3}), 422)
         assert_problem(c.get("/disruptions/99"), 404)

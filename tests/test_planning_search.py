@@ -7,18 +7,22 @@ benchmark case; every schedule goes through `check_schedule`.
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import pytest
+from ortools.sat.python import cp_model
 
-from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.checker import check_schedule
-from lmas_kg.planning.greedy import greedy_exact
+from lmas_kg.planning.greedy import greedy, greedy_exact
 from lmas_kg.planning.instance import Instance
 from lmas_kg.planning.problem import PlanningProblem, PlanningState
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.realise import realise
 from lmas_kg.planning.scheduler import plan
-from lmas_kg.planning.slot_model import exact_in_ticks
+from lmas_kg.planning.slot_model import PlanningModel, exact_in_ticks, map_hint, slot_pool
+
+FIXTURES = Path(__file__).parent / "fixtures"
 
 
 def _files(n_asm: int = 2, earliest: float = 0.0, slow_setup: float = 40.0) -> dict:
@@ -164,6 +168,32 @@ def test_planning_from_a_state_keeps_frozen_operations_and_drops_failed_units() 
             assert st.setup_start_s >= now - 1e-9
     problem = PlanningProblem.from_case(case, state)
     assert failed not in {u.id for u in problem.units}
+
+
+def test_a_replan_state_keeps_the_greedy_plan_a_point_of_the_cp_model() -> None:
+    """Re-plans after a failure: the greedy plan (the CP-SAT hint) satisfies the slot model.
+    A unit released by a kept station used to be counted busy twice (its station's interval
+    and a [0, release) block), which made the model infeasible for most states, so CP-SAT
+    never helped a re-plan."""
+    case = Case.from_json_files(read_json_files(FIXTURES / "planning_case8"), name="case8")
+    first = plan(case, time_limit_s=2, seed=0)
+    fixtures = sorted({u for st in first.stations for u in st.equipment if u.startswith("rt1")})
+    states = 0
+    for now in (0.25 * first.makespan_s, 0.5 * first.makespan_s, 0.75 * first.makespan_s):
+        for failed in fixtures:
+            state = PlanningState.from_schedule(case, first, now, failed_units=[failed])
+            inst = Instance.build(PlanningProblem.from_case(case, state))
+            hint = greedy(inst)
+            assert hint is not None
+            slots = slot_pool(inst, hint)
+            model = PlanningModel(inst, slots, horizon=hint.makespan)
+            model.add_hint(hint, map_hint(inst, slots, hint))
+            solver = cp_model.CpSolver()
+            solver.parameters.max_time_in_seconds = 10
+            solver.parameters.num_workers = 1
+            assert solver.Solve(model.m) != cp_model.INFEASIBLE, (now, failed)
+            states += 1
+    assert states >= 6
 
 
 def test_the_empty_state_is_planning_from_scratch() -> None:

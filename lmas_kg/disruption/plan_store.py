@@ -140,10 +140,7 @@ def put_in_force(system: HolonSystem) -> None:
     """The broker distributes the plan now in the plan graph to the running holons."""
     system.store.update(render("create_station_holons"))
     local = system.local
-    known = dict(local.unit_holon)  # units the new plan leaves out may still be under way
     local.__dict__.update(broker.read_local_schedules(system).__dict__)
-    local.unit_holon = known | local.unit_holon
-    local.holon_unit = {h: u for u, h in local.unit_holon.items()}
     cancel_planned_wakeups(system)
     clock, publish, started = system.clock, system.bus.publish, system.started
     current = system.writer.current

@@ -28,6 +28,8 @@ def _f(row, name: str) -> float:
 
 def read_local_schedules(system: HolonSystem) -> LocalSchedules:
     local = LocalSchedules()
+    for r in system.select("equipment_holons"):
+        local.unit_holon[value(r["unit"])] = value(r["unitHolon"])
     for r in system.select("local_stations"):
         st = value(r["station"])
         if st not in local.stations:

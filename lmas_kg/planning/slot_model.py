@@ -21,7 +21,7 @@ from ortools.sat.python import cp_model
 
 from lmas_kg.knowledge.case import Cell
 from lmas_kg.planning.instance import Instance, Solution, Station
-from lmas_kg.planning.problem import TICKS_PER_S, seconds, ticks
+from lmas_kg.planning.problem import TICKS_PER_S, Unit, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 
 
@@ -268,13 +268,10 @@ class PlanningModel:
                         m.NewOptionalIntervalVar(st - d, size, dis, self.present[s.index], "")
                     )
                     dem.append(need)
-                bound_units = {
-                    u for fs in fstations.values() if fs.dissolve_s is None for u in fs.equipment
-                }
                 for u in prob.units_of_type(e):
                     r = ticks(u.release_s)
-                    if r > 0 and u.id not in bound_units:
-                        ivs.append(m.NewIntervalVar(0, r, r, ""))
+                    if r > inst.now and not self._held_until_release(u):
+                        ivs.append(m.NewIntervalVar(inst.now, r - inst.now, r, ""))
                         dem.append(1)
                 if ivs and sum(dem) > capacity:
                     m.AddCumulative(ivs, dem, capacity)
@@ -479,6 +476,18 @@ class PlanningModel:
         m.Minimize(self.makespan)
 
     # ..................................................................... exact routing
+    def _held_until_release(self, unit: Unit) -> bool:
+        """Does a kept station's interval above already hold `unit` from now to its release
+        (a standing one, or one from before now that dissolves then)? Otherwise the unit is
+        still busy elsewhere (e.g. on its way to an abandoned formation) until then."""
+        now = seconds(self.inst.now)
+        return any(
+            fs.dissolve_s is None
+            or (fs.setup_start_s <= now + 1e-9 and fs.dissolve_s >= unit.release_s - 1e-9)
+            for fs in self.inst.problem.state.stations.values()
+            if unit.id in fs.equipment
+        )
+
     def _travel_table(self, speed_m_s: float) -> list[int]:
         prob = self.inst.problem
         return [ticks(d * prob.cell_size_m / speed_m_s) for d in range(prob.rows + prob.cols + 1)]

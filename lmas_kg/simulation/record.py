@@ -103,15 +103,15 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
         )
     stations = []
     for s in plan.stations:
-        rec = world.stations.get(_station_iri(local, s.id))
+        iri = _station_iri(local, s.id)
+        rec = world.stations.get(iri)
         if "abandoned" in s.extra and rec is not None and rec.members:
-            iri = _station_iri(local, s.id)
             arrived = [
-                e
-                for m, (_, e) in world.moves.items()
-                if m in local.moves and local.moves[m].station == iri
+                end
+                for m, (_, end) in world.moves.items()
+                if end is not None and m in local.moves and local.moves[m].station == iri
             ]
-            stations.append(_abandoned(s, rec, [e for e in arrived if e is not None]))
+            stations.append(_abandoned(s, rec, arrived))
             continue
         if rec is None or rec.setup_start is None or rec.ready is None:
             continue

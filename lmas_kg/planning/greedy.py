@@ -8,6 +8,7 @@ as they stand); `grasp` restarts both with random priorities (docs/planning.md, 
 
 from __future__ import annotations
 
+import functools
 import random
 import time
 from collections.abc import Callable
@@ -48,7 +49,6 @@ def _pick_candidate(
 def _add_kept_stations(
     stations: list[_GStation],
     inst: Instance,
-    unit_type: dict[str, str],
     unit_holder: dict[str, int | None],
     unit_avail: dict[str, int],
 ) -> dict[str, int]:
@@ -56,6 +56,7 @@ def _add_kept_stations(
     schedulers see them, with their units held (standing) or released (dissolved); return
     each kept station's index by its id."""
     state, frozen = inst.problem.state, inst.problem.frozen
+    usable = {u.id for u in inst.problem.units}  # failed units are not among them
     sid_of: dict[str, int] = {}
     for fs in state.stations.values():
         sid_of[fs.id] = len(stations)
@@ -69,7 +70,7 @@ def _add_kept_stations(
             free_at,
             accepts=fs.accepts_new_work and fs.dissolve_s is None,
             frozen_id=fs.id,
-            units=[u for u in fs.equipment if u in unit_type],
+            units=[u for u in fs.equipment if u in usable],
         )
         if fs.dissolve_s is not None:
             g.dissolve = ticks(fs.dissolve_s)
@@ -287,11 +288,10 @@ def greedy(
     """
     prob = inst.problem
     stations: list[_GStation] = []
-    unit_type = {u.id: u.equipment_type for u in prob.units}
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
     by_type = _units_by_type(inst)
-    sid_of = _add_kept_stations(stations, inst, unit_type, unit_holder, unit_avail)
+    sid_of = _add_kept_stations(stations, inst, unit_holder, unit_avail)
     cell_free = _cells_free(stations, list(inst.cluster))
     tr_avail = {t.id: ticks(t.release_s) for t in prob.transporters}
     tr_delta = inst.transporter_delta
@@ -356,12 +356,9 @@ def greedy(
         cands = []
         for op in ready_ops:
             best = None
+            reach = functools.partial(arrival, op.assembly)
             for kind_id, p in inst.p[op.id].items():
                 rel = inst.release[op.id]
-
-                def reach(cell: Cell, asm: str = op.assembly) -> tuple[int, int | None]:
-                    return arrival(asm, cell)
-
                 best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
                 if kind_id not in forms:
                     forms[kind_id] = formation(kind_id)
@@ -422,7 +419,6 @@ def greedy_exact(
     state = prob.state
     cells = list(cells or inst.cluster)
     stations: list[_GStation] = []
-    unit_type = {u.id: u.equipment_type for u in prob.units}
     unit_speed = {u.id: u.speed_m_s for u in prob.units}
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
@@ -437,7 +433,7 @@ def greedy_exact(
             trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
         return trip_cache[k]
 
-    sid_of = _add_kept_stations(stations, inst, unit_type, unit_holder, unit_avail)
+    sid_of = _add_kept_stations(stations, inst, unit_holder, unit_avail)
     for idx, g in enumerate(stations):
         for u in g.units:  # units: their latest kept station decides where they are
             unit_seq[u].append(idx)
@@ -495,12 +491,9 @@ def greedy_exact(
         for op in ready_ops:
             best = None
             here = asm_cell[op.assembly]
+            reach = functools.partial(arrival, op.assembly)
             for kind_id, p in inst.p[op.id].items():
                 rel = inst.release[op.id]
-
-                def reach(cell: Cell, asm: str = op.assembly) -> tuple[int, int | None, str | None]:
-                    return arrival(asm, cell)
-
                 best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
                 for c in cells:
                     if not tr_avail and here is not None and c != here:

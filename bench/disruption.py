@@ -27,10 +27,10 @@ from pathlib import Path
 from lmas_kg.disruption import FailureSpec
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.simulation.run import run_schedule
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.service.run_case import run_schedule
 
 RESULTS = Path(__file__).parent / "results"
 STRATEGIES = ("LOCAL_FIX", "REORGANIZATION", "AUTO")

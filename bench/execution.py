@@ -21,10 +21,10 @@ from lmas_kg.generator.cases import CASE_IDS, benchmark_case
 from lmas_kg.generator.generate import generate
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.scheduler import plan
-from lmas_kg.simulation.run import run_schedule
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.service.run_case import run_schedule
 
 # thesis tables 15 and 16: LMAS completion [s], HCA execution [s], drift [s], drift [%]
 THESIS = {

@@ -11,10 +11,10 @@ from pathlib import Path
 import pyoxigraph as ox
 import pytest
 
-from lmas_kg import competency as cq
-from lmas_kg import namespaces as ns
-from lmas_kg.resources import query
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.knowledge import competency as cq
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.resources import query
+from lmas_kg.knowledge.store import KnowledgeStore
 
 FIXTURES = Path(__file__).parent / "fixtures"
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "pump-c1"

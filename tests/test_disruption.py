@@ -15,18 +15,18 @@ from pathlib import Path
 
 import pytest
 
-from lmas_kg import namespaces as ns
 from lmas_kg.disruption import FailureSpecError, inject_failure, parse_failure
 from lmas_kg.disruption.record import build_disruption_record
 from lmas_kg.holons import hms
 from lmas_kg.holons.sparql import render
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
+from lmas_kg.service.run_case import run_schedule
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.simulation.run import run_schedule
-from lmas_kg.store import KnowledgeStore
 
 FIXTURES = Path(__file__).parent / "fixtures"
 SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
@@ -335,7 +335,7 @@ def test_inject_failure_from_the_api_and_the_cli(case_dir, tmp_path):
     ex.run()
     assert build_disruption_record(ex, ex.disruptions).executed_completion_s == done
 
-    from lmas_kg.simulation.cli import main
+    from lmas_kg.cli.run import main
 
     out = tmp_path / "out"
     args = ["run", str(case_dir), "--schedule", str(SCHEDULE), "-o", str(out)]

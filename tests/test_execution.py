@@ -10,15 +10,15 @@ import pytest
 
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
+from lmas_kg.service.run_case import run_case, run_schedule
 from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.engine import Execution
 from lmas_kg.simulation.noise import NoiseError, NoiseModel
 from lmas_kg.simulation.record import build_record
-from lmas_kg.simulation.run import run_case, run_schedule
-from lmas_kg.store import KnowledgeStore
 
 FIXTURES = Path(__file__).parent / "fixtures"
 CASE = FIXTURES / "execution_tiny"
@@ -150,7 +150,7 @@ def test_paced_mode_keeps_simulated_seconds_per_wall_second():
 
 
 def test_lmas_run_writes_the_record_and_both_gantt_charts(tmp_path):
-    from lmas_kg.simulation.cli import main
+    from lmas_kg.cli.run import main
 
     out = tmp_path / "out"
     assert main(["run", str(CASE), "--schedule", str(SCHEDULE), "-o", str(out)]) == 0

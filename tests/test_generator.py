@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from lmas_kg.cli.generate import add_generate_parser, run_generate
 from lmas_kg.generator.cases import CASE_IDS, CASES
-from lmas_kg.generator.cli import add_generate_parser, run_generate
 from lmas_kg.generator.generate import generate
 from lmas_kg.generator.params import GeneratorError, GeneratorParams, parse_products
 from lmas_kg.generator.pumps import catalogue

@@ -7,15 +7,15 @@ from pathlib import Path
 import pyoxigraph as ox
 import pytest
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons import hms
 from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import IllegalTransition, state_iri, state_name
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.store import KnowledgeStore
 
 FIXTURES = Path(__file__).parent / "fixtures"
 CASE = FIXTURES / "execution_tiny"

@@ -11,13 +11,13 @@ from typing import Any
 
 import pytest
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import export_case, load_case, read_case, submit_orders
 from lmas_kg.knowledge.mapping import case_to_triples, triples_to_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import ontology_graph, run_validate, validate_files
 from lmas_kg.knowledge.violations import InvalidInput
-from lmas_kg.store import KnowledgeStore
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pump-c1"
 
@@ -350,8 +350,8 @@ def test_hermit_finds_holontology_with_the_example_case_consistent(tmp_path, fil
 
     import owlready2
 
+    from lmas_kg.knowledge.ontology import standalone_ontology_graph
     from lmas_kg.knowledge.validation import _to_rdflib
-    from lmas_kg.ontology import standalone_ontology_graph
 
     files["customer_order.json"]["generated_by"] = {"tool": "test"}  # the untyped file node
     graph = standalone_ontology_graph()

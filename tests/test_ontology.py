@@ -17,14 +17,14 @@ from rdflib import Graph, Namespace, URIRef
 from rdflib.compare import isomorphic
 from rdflib.namespace import OWL, RDF, RDFS
 
-from lmas_kg.ontology import (
+from lmas_kg.knowledge.ontology import (
     HOLONTOLOGY_IRI,
     export_owl,
     load_ontology_graph,
     ontology_turtle_files,
     standalone_ontology_graph,
 )
-from lmas_kg.resources import knowledge_dir, ontology_file
+from lmas_kg.knowledge.resources import knowledge_dir, ontology_file
 
 FLERMO = Namespace("https://w3id.org/lmas-kg/flermo#")
 HOL = Namespace("https://w3id.org/lmas-kg/hollonto#")

@@ -2,10 +2,10 @@
 
 from test_checker import small_case, valid_schedule
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import read_schedule, store_schedule
-from lmas_kg.store import KnowledgeStore
 
 
 def _loaded_store() -> KnowledgeStore:

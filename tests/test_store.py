@@ -3,8 +3,8 @@
 import pyoxigraph as ox
 import pytest
 
-from lmas_kg import namespaces as ns
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 
 EX = "https://example.org/"
 

@@ -16,9 +16,9 @@ import pytest
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import load_case
 from lmas_kg.knowledge.mapping import f, map_case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import shacl_violations, validate_case_dir, validate_files
 from lmas_kg.knowledge.violations import InvalidInput, Violation
-from lmas_kg.store import KnowledgeStore
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pump-c1"
 BASE = read_json_files(EXAMPLE)

@@ -15,16 +15,16 @@ from __future__ import annotations
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons import broker
 from lmas_kg.holons.bus import PlannedTimeReached
 from lmas_kg.holons.context import HolonSystem
 from lmas_kg.holons.sparql import dbl, iri, text
 from lmas_kg.holons.transitions import state_iri
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.resources import query
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import schedule_to_triples
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.resources import query
-from lmas_kg.store import KnowledgeStore
 
 STATION_INIT = state_iri("station", "INIT")
 STATION_RESOLVED = state_iri("station", "RESOLVED")

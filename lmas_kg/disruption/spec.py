@@ -43,6 +43,29 @@ class FailureSpec:
         return f"{self.unit}@{at}:{self.strategy}"
 
 
+def parse_when(at: float | str | None) -> tuple[float | None, str | None]:
+    """When a failure happens, as (simulated time, operation): `None` or "now" is
+    (None, None), a number or "t=SECONDS" is (that time, None), any other text is the id of
+    the operation at whose end it happens. The one reader of a failure's time, for the CLI,
+    the API and `inject_failure`; `FailureSpecError` for a time that is not one."""
+    if at is None:
+        return None, None
+    if isinstance(at, str):
+        where = at.strip()
+        if where.lower() in ("", "now"):
+            return None, None
+        if not where.lower().startswith("t="):
+            return None, where
+        try:
+            at = float(where[2:])
+        except ValueError:
+            raise FailureSpecError(f"{where!r} is not a time (t=SECONDS)") from None
+    seconds = float(at)
+    if not 0 <= seconds < float("inf"):
+        raise FailureSpecError(f"{at!r} is not a time from 0 on (t=SECONDS)")
+    return seconds, None
+
+
 def parse_failure(text: str) -> FailureSpec:
     """`rt1_2@AH-0-OP-A_1_9:LOCAL_FIX`, `rt1_2@t=13375.5:AUTO`, `rt1_2@now`."""
     unit, sep, rest = text.strip().partition("@")
@@ -51,18 +74,11 @@ def parse_failure(text: str) -> FailureSpec:
     where, _, strategy = rest.partition(":")
     strategy = strategy.strip().upper() or "AUTO"
     strategy = _ALIASES.get(strategy, strategy)
-    where = where.strip()
-    if where.lower() == "now":
-        return FailureSpec(unit, None, None, strategy)
-    if where.lower().startswith("t="):
-        try:
-            at = float(where[2:])
-        except ValueError:
-            raise FailureSpecError(f"not a time in failure {text!r}") from None
-        if at < 0:
-            raise FailureSpecError(f"negative time in failure {text!r}")
-        return FailureSpec(unit, at, None, strategy)
-    return FailureSpec(unit, None, where, strategy)
+    try:
+        at_s, operation = parse_when(where)
+    except FailureSpecError as exc:
+        raise FailureSpecError(f"in failure {text!r}: {exc}") from None
+    return FailureSpec(unit, at_s, operation, strategy)
 
 
 def unit_problem(case, unit_id: str) -> tuple[str, str, str] | None:

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import copy
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons.sparql import render, value
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import PlannedTransport, Schedule

@@ -34,7 +34,6 @@ from typing import Any
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
 from lmas_kg.disruption.plan_store import (
     cancel_timers,
     default_iris,
@@ -55,6 +54,7 @@ from lmas_kg.holons.bus import MoveArrived, ProcessingDone, SetupDone
 from lmas_kg.holons.sparql import dbl, integer, iri, text, value
 from lmas_kg.holons.sparql import render as render_holons
 from lmas_kg.holons.transitions import state_iri
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import PlannedMove, Schedule
@@ -826,8 +826,8 @@ class SwitchMechanism:
         """The completion time if this failure is fixed locally, `delay_s` after it: the same
         run replayed on a fresh in-memory store up to the failure, then the local fix,
         simulated to the end (None if it does not complete)."""
+        from lmas_kg.knowledge.store import KnowledgeStore
         from lmas_kg.simulation.engine import Execution
-        from lmas_kg.store import KnowledgeStore
 
         skip = {ns.EXECUTION_GRAPH, ns.PLAN_GRAPH}
         store = KnowledgeStore(load_ontology=False)

@@ -19,7 +19,7 @@ from lmas_kg.holons.context import (
 )
 from lmas_kg.holons.sparql import iri, value
 from lmas_kg.holons.transitions import state_iri
-from lmas_kg.namespaces import HOL
+from lmas_kg.knowledge.namespaces import HOL
 
 
 def _f(row, name: str) -> float:

@@ -3,16 +3,23 @@ transition writer and the local schedules the broker handed out."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 from lmas_kg.holons.bus import MessageBus
 from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import Effect, TransitionWriter
-from lmas_kg.store import KnowledgeStore, Row
+from lmas_kg.knowledge.store import KnowledgeStore, Row
 
-if TYPE_CHECKING:
-    from lmas_kg.simulation.clock import Clock
+
+class Clock(Protocol):
+    """The time the holons live in (lmas_kg.simulation.clock.Clock): the current time and
+    a call at a later one."""
+
+    now: float
+
+    def at(self, t: float, fn: Callable[..., Any], *args: Any) -> Any: ...
 
 
 class PhysicalWorld(Protocol):

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons.context import HolonSystem
 from lmas_kg.holons.sparql import render, value
 from lmas_kg.holons.transitions import state_iri, state_name
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 
 
 @dataclass(frozen=True)

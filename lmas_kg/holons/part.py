@@ -7,7 +7,7 @@ from lmas_kg.holons.bus import SimulationStarted
 from lmas_kg.holons.context import HolonSystem
 from lmas_kg.holons.sparql import iri, value
 from lmas_kg.holons.transitions import state_iri
-from lmas_kg.namespaces import HOL
+from lmas_kg.knowledge.namespaces import HOL
 
 
 def under_process(system: HolonSystem, holon: str, op_id: str) -> None:

@@ -12,8 +12,8 @@ import json
 import re
 from collections.abc import Iterable
 
-from lmas_kg import namespaces as ns
-from lmas_kg.resources import query
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.resources import query
 
 _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 

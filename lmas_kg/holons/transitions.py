@@ -12,10 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons.bus import MessageBus, StateChanged
 from lmas_kg.holons.sparql import dbl, integer, iri, render, text
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 
 #: holon kind -> the prefix of its states' local names in HOLLONTO
 STATE_PREFIX = {

@@ -15,13 +15,13 @@ from typing import Any
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import json_shape, mapping
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import AssemblyInstance, Case, Orders
+from lmas_kg.knowledge.resources import query
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import check_case, check_case_dir
 from lmas_kg.knowledge.violations import InvalidInput, Violation
-from lmas_kg.resources import query
-from lmas_kg.store import KnowledgeStore
 
 ORDERS_FILE = "customer_order.json"
 _ORDER_POINTER = re.compile(r"^/orders/(\d+)(/.*)?$")

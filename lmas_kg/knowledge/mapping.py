@@ -25,7 +25,7 @@ from typing import Any
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import (
     AssemblyInstance,
     AssemblyType,
@@ -43,8 +43,8 @@ from lmas_kg.knowledge.case import (
     ShopFloor,
     StationType,
 )
+from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.violations import pointer
-from lmas_kg.resources import query
 
 RDF_TYPE = ox.NamedNode(ns.RDF + "type")
 RDFS_LABEL = ox.NamedNode(ns.RDFS + "label")

@@ -28,12 +28,12 @@ import pyshacl
 import rdflib
 from rdflib.namespace import DCTERMS, RDF, RDFS, SH
 
-from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import json_shape
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import FILES, Case
 from lmas_kg.knowledge.mapping import MappedCase, map_case
+from lmas_kg.knowledge.resources import knowledge_dir
 from lmas_kg.knowledge.violations import Violation
-from lmas_kg.resources import knowledge_dir
 
 #: Rules whose violation belongs to a file as a whole rather than to the focus node.
 _RULE_FILES = {"transporter-present": "assembly_equipment.json"}

@@ -12,7 +12,9 @@ from collections.abc import Iterator
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.resources import query
+from lmas_kg.knowledge.store import KnowledgeStore, Row
 from lmas_kg.planning.schedule import (
     Cell,
     PlannedMove,
@@ -21,8 +23,6 @@ from lmas_kg.planning.schedule import (
     PlannedTransport,
     Schedule,
 )
-from lmas_kg.resources import query
-from lmas_kg.store import KnowledgeStore, Row
 
 _RDF_TYPE = ox.NamedNode(ns.RDF + "type")
 _IDENTIFIER = ox.NamedNode(ns.DCTERMS + "identifier")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lmas_kg.sparql_endpoint import EndpointConfig
+from lmas_kg.knowledge.sparql_endpoint import EndpointConfig
 
 EXAMPLES_DIR = Path(__file__).resolve().parents[2] / "examples"
 

@@ -39,9 +39,11 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
 
-from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import loading
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import FILES, Case
+from lmas_kg.knowledge.sparql_endpoint import SparqlEndpoint
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.schedule import Schedule
@@ -57,8 +59,6 @@ from lmas_kg.service.jobs import (
     _record_update,
 )
 from lmas_kg.service.live_simulation import Simulation
-from lmas_kg.sparql_endpoint import SparqlEndpoint
-from lmas_kg.store import KnowledgeStore
 
 log = logging.getLogger(__name__)
 

@@ -11,9 +11,9 @@ from typing import Any
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.progress import Progress
-from lmas_kg.store import KnowledgeStore
 
 SERVICE_GRAPH = ns.GRAPH + "service"
 SVC = ns.BASE + "service#"

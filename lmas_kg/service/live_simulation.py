@@ -10,12 +10,12 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from lmas_kg import namespaces as ns
 from lmas_kg.knowledge import loading
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.errors import Conflict, NotFound
-from lmas_kg.store import KnowledgeStore
 
 log = logging.getLogger(__name__)
 _NOW_EPS_S = 1e-7  # "now" for a failure: just after the last event

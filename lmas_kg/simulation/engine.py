@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import time
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons import broker, equipment, order, part, station, subassembly
 from lmas_kg.holons.bus import SimulationStarted
 from lmas_kg.holons.context import HolonSystem
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.noise import NoiseModel
 from lmas_kg.simulation.physics import World
-from lmas_kg.store import KnowledgeStore
 
 RULE_MODULES = (order, station, equipment, subassembly, part)
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lmas_kg import namespaces as ns
 from lmas_kg.holons.bus import (
     EmptyTravelDone,
     MoveArrived,
@@ -20,6 +19,7 @@ from lmas_kg.holons.bus import (
     TransportDone,
 )
 from lmas_kg.holons.context import LocalSchedules
+from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.simulation.clock import Clock, Timer
 from lmas_kg.simulation.noise import NoiseModel

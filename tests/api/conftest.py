@@ -101,7 +101,7 @@ def start_server(tmp: Path, *, store: Path | None = None, **settings: object) ->
         env[f"LMAS_{key.upper()}"] = str(value)
     log = tmp / f"server-{port}.log"
     process = subprocess.Popen(
-        [sys.executable, "-m", "api.cli", "serve", "--log-level", "warning"],
+        [sys.executable, "-m", "lmas_kg.cli.serve", "serve", "--log-level", "warning"],
         cwd=ROOT,
         env=env,
         stdout=log.open("wb"),

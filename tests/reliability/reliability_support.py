@@ -16,7 +16,7 @@ from typing import Any
 import httpx
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
+from lmas_kg.knowledge import namespaces as ns
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location(

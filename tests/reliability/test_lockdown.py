@@ -23,6 +23,7 @@ from urllib.parse import quote
 
 import httpx
 import pytest
+from lmas_api.settings import Settings
 from reliability_support import (
     Server,
     assert_problem,
@@ -32,8 +33,6 @@ from reliability_support import (
     start_server,
     wait_job,
 )
-
-from api.settings import Settings
 
 TOKEN = "t0ken-for-tests"
 ORIGIN = "https://operator.example"

@@ -15,8 +15,8 @@ from rdflib import Graph, URIRef
 from rdflib import Literal as RdfLiteral
 from rdflib.namespace import DCTERMS, OWL, RDF, RDFS
 
-from lmas_kg.namespaces import BASE, FLERMO, HOL, SKOS
-from lmas_kg.resources import ontology_file
+from lmas_kg.knowledge.namespaces import BASE, FLERMO, HOL, SKOS
+from lmas_kg.knowledge.resources import ontology_file
 
 HOLONTOLOGY_IRI = URIRef(BASE + "holontology")
 MODULE_IRIS = (URIRef(BASE + "flermo"), URIRef(BASE + "hollonto"))

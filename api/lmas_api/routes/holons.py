@@ -6,8 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, HolonOut
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS, HolonOut
 
 router = APIRouter(prefix="/holons", tags=["holons"], responses=PROBLEMS)
 

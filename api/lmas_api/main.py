@@ -12,8 +12,8 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 
-from api import errors
-from api.routes import (
+from lmas_api import errors
+from lmas_api.routes import (
     disruptions,
     events,
     holons,
@@ -27,10 +27,10 @@ from api.routes import (
     sparql,
     ui,
 )
-from api.settings import Settings
+from lmas_api.settings import Settings
 from lmas_kg import __version__
+from lmas_kg.knowledge.sparql_endpoint import EndpointConfig
 from lmas_kg.service import Service, ServiceConfig
-from lmas_kg.sparql_endpoint import EndpointConfig
 
 STATIC = Path(__file__).parent / "static"
 

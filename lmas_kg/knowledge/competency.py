@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pyoxigraph as ox
 
-from lmas_kg.resources import ontology_file, query
+from lmas_kg.knowledge.resources import ontology_file, query
 
 REFERENCE_DIR_ENV = "LMAS_REFERENCE_ONTOLOGIES"
 DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parent.parent.parent / "shared/data/ontologies"
@@ -206,7 +206,7 @@ def load_ontology(paths: Iterable[Path | str]) -> ox.Store:
 
 
 def holontology_files() -> list[Path]:
-    from lmas_kg.store import ONTOLOGY_FILES
+    from lmas_kg.knowledge.store import ONTOLOGY_FILES
 
     return [ontology_file(name) for name in ONTOLOGY_FILES]
 

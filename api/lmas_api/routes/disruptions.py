@@ -7,8 +7,8 @@ from typing import Any
 
 from fastapi import APIRouter, Response
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, DisruptionOut, DisruptionRequest
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS, DisruptionOut, DisruptionRequest
 
 router = APIRouter(prefix="/disruptions", tags=["disruptions"], responses=PROBLEMS)
 

@@ -49,7 +49,7 @@ def add_run_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
 
 
 def _run(args: argparse.Namespace) -> int:
-    from lmas_kg.simulation.run import run_command
+    from lmas_kg.service.run_case import run_command
 
     return run_command(args)
 

@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, SimulationStart, SimulationStatus, SimulationTime
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS, SimulationStart, SimulationStatus, SimulationTime
 
 router = APIRouter(prefix="/simulation", tags=["simulation"], responses=PROBLEMS)
 

@@ -21,7 +21,7 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _export_owl(args: argparse.Namespace) -> int:
-    from lmas_kg.ontology import export_owl
+    from lmas_kg.knowledge.ontology import export_owl
 
     out = Path(args.out)
     export_owl(out, fmt=args.format)
@@ -30,7 +30,7 @@ def _export_owl(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from lmas_kg.planning.cli import run_plan
+    from lmas_kg.cli.plan import run_plan
 
     return run_plan(args)
 
@@ -67,11 +67,11 @@ def _add_simple_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from api.cli import add_serve_parser
     from lmas_kg import __version__
-    from lmas_kg.competency import add_competency_parser
-    from lmas_kg.generator.cli import add_generate_parser
-    from lmas_kg.simulation.cli import add_run_parser
+    from lmas_kg.cli.generate import add_generate_parser
+    from lmas_kg.cli.run import add_run_parser
+    from lmas_kg.cli.serve import add_serve_parser
+    from lmas_kg.knowledge.competency import add_competency_parser
 
     parser = argparse.ArgumentParser(
         prog="lmas",

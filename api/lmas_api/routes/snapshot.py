@@ -6,8 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.deps import ServiceDep
-from api.schemas import Snapshot
+from lmas_api.deps import ServiceDep
+from lmas_api.schemas import Snapshot
 
 router = APIRouter(prefix="/snapshot", tags=["snapshot"])
 

@@ -314,7 +314,7 @@ def run_generate(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m lmas_kg.generator.cli generate ...`)."""
+    """Stand-alone entry (`python -m lmas_kg.cli.generate generate ...`)."""
     parser = argparse.ArgumentParser(prog="lmas")
     add_generate_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

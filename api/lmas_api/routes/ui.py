@@ -11,7 +11,7 @@ from string import Template
 from fastapi import APIRouter
 from fastapi.responses import HTMLResponse
 
-from api.deps import ServiceDep, SettingsDep
+from lmas_api.deps import ServiceDep, SettingsDep
 
 router = APIRouter(tags=["operator page"])
 

@@ -6,8 +6,14 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, ExampleList, GenerateRequest, KnowledgeFiles, KnowledgeSummary
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import (
+    PROBLEMS,
+    ExampleList,
+    GenerateRequest,
+    KnowledgeFiles,
+    KnowledgeSummary,
+)
 
 router = APIRouter(prefix="/knowledge", tags=["knowledge"], responses=PROBLEMS)
 

@@ -1,4 +1,4 @@
-"""The SPARQL 1.1 Protocol endpoint (`lmas_kg.sparql_endpoint` does the work)."""
+"""The SPARQL 1.1 Protocol endpoint (`lmas_kg.knowledge.sparql_endpoint` does the work)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import AuthorisedDep, ServiceDep
-from api.schemas import problems
-from lmas_kg.sparql_endpoint import parse_request
+from lmas_api.deps import AuthorisedDep, ServiceDep
+from lmas_api.schemas import problems
+from lmas_kg.knowledge.sparql_endpoint import parse_request
 
 router = APIRouter(prefix="/sparql", tags=["sparql"])
 

@@ -35,9 +35,8 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
-
-    from api.main import create_app
-    from api.settings import Settings
+    from lmas_api.main import create_app
+    from lmas_api.settings import Settings
 
     try:
         settings = Settings.from_env(
@@ -63,7 +62,7 @@ def run_serve(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m api.cli serve ...`)."""
+    """Stand-alone entry (`python -m lmas_kg.cli.serve serve ...`)."""
     parser = argparse.ArgumentParser(prog="lmas")
     add_serve_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

@@ -50,12 +50,12 @@ def summary(schedule: Schedule) -> str:
 def run_plan(args: argparse.Namespace) -> int:
     from lmas_kg.knowledge.loading import load_case
     from lmas_kg.knowledge.mapping import read_case
+    from lmas_kg.knowledge.store import KnowledgeStore
     from lmas_kg.knowledge.violations import InvalidInput
-    from lmas_kg.planning.history import save_history
     from lmas_kg.planning.plan_graph import read_schedule, store_schedule
     from lmas_kg.planning.problem import PlanningProblem
     from lmas_kg.planning.scheduler import plan
-    from lmas_kg.store import KnowledgeStore
+    from lmas_kg.service.history import save_history
 
     case_dir = Path(args.case_dir)
     store = KnowledgeStore()

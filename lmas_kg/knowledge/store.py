@@ -1,6 +1,6 @@
 """The one Oxigraph store of a process: the ontology, the knowledge, plans and execution history.
 
-Each kind of content lives in its own named graph (`lmas_kg.namespaces`). Everything that
+Each kind of content lives in its own named graph (`lmas_kg.knowledge.namespaces`). Everything that
 belongs together is written in one transaction: one `extend` or one SPARQL update request,
 which Oxigraph applies whole or not at all.
 """
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
-from lmas_kg.resources import ontology_file
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.resources import ontology_file
 
 ONTOLOGY_FILES = ("flermo.ttl", "hollonto.ttl", "holontology.ttl")
 

@@ -6,8 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter, Response
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, JobOut
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS, JobOut
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=PROBLEMS)
 

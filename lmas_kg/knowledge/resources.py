@@ -7,7 +7,7 @@ install) has them at the repository's top level, beside `lmas_kg/`.
 from functools import cache
 from pathlib import Path
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # lmas_kg/
 
 
 @cache

@@ -43,8 +43,8 @@ from urllib.parse import parse_qsl
 
 import pyoxigraph as ox
 
-from lmas_kg import namespaces as ns
-from lmas_kg.store import KnowledgeStore
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.store import KnowledgeStore
 
 # -- formats --------------------------------------------------------------------------
 

@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Response
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderOut
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderOut
 
 router = APIRouter(prefix="/orders", tags=["orders"], responses=PROBLEMS)
 

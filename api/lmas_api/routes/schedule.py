@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
-from api.deps import AuthDep, ServiceDep
-from api.schemas import PROBLEMS
+from lmas_api.deps import AuthDep, ServiceDep
+from lmas_api.schemas import PROBLEMS
 
 router = APIRouter(prefix="/schedule", tags=["schedule"], responses=PROBLEMS)
 

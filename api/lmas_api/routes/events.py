@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
-from api.deps import ServiceDep
-from api.schemas import PROBLEMS, EventOut
+from lmas_api.deps import ServiceDep
+from lmas_api.schemas import PROBLEMS, EventOut
 
 router = APIRouter(prefix="/events", tags=["events"], responses=PROBLEMS)
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
 
-from api.settings import Settings
+from lmas_api.settings import Settings
 from lmas_kg.service import Service
 
 

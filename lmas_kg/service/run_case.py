@@ -9,12 +9,12 @@ import time
 from pathlib import Path
 
 from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.engine import Execution
 from lmas_kg.simulation.noise import NoiseError, NoiseModel
 from lmas_kg.simulation.record import ExecutionRecord, build_record
-from lmas_kg.store import KnowledgeStore
 
 
 class RunError(RuntimeError):
@@ -93,7 +93,7 @@ def run_case(
 
 def write_outputs(record: ExecutionRecord, out: Path) -> list[Path]:
     from lmas_kg.reporting.gantt import gantt_png
-    from lmas_kg.simulation.html import gantt_html
+    from lmas_kg.reporting.html import gantt_html
 
     out.mkdir(parents=True, exist_ok=True)
     record.schedule.write(out / "schedule.json")

@@ -14,9 +14,9 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from lmas_kg.knowledge.sparql_endpoint import ProtocolError
 from lmas_kg.knowledge.violations import InvalidInput
 from lmas_kg.service import Conflict, NotFound, ServiceError
-from lmas_kg.sparql_endpoint import ProtocolError
 
 PROBLEM = "application/problem+json"
 TYPE_BASE = "https://w3id.org/lmas-kg/problems/"

@@ -1,5 +1,7 @@
 # The two entry points of the README: `make demo` (set up, run the main job end to end)
 # and `make test` (set up, lint, run the test suite). Both create .venv on first use.
+# `make lint`: ruff (lint and format), mypy (types) and lint-imports (the layer contract of
+# pyproject.toml, drawn in docs/architecture.md).
 PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
@@ -26,6 +28,8 @@ demo: setup
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 format: setup
 	$(BIN)/ruff check --fix .

@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from lmas_kg.disruption import FailureSpec
+from lmas_kg.disruption import STRATEGIES, FailureSpec
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.loading import load_case
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -33,7 +33,6 @@ from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.run_case import run_schedule
 
 RESULTS = Path(__file__).parent / "results"
-STRATEGIES = ("LOCAL_FIX", "REORGANIZATION", "AUTO")
 THESIS = {  # table 18
     "l3": {
         "normal": 24986.2,

@@ -382,7 +382,7 @@ def spawn_server(store: Path, **settings: object) -> tuple[subprocess.Popen, str
     }
     env.update({f"LMAS_{k.upper()}": str(v) for k, v in settings.items()})
     process = subprocess.Popen(
-        [sys.executable, "-m", "lmas_kg.cli.serve", "serve", "--log-level", "warning"],
+        [sys.executable, "-m", "lmas_kg.cli", "serve", "--log-level", "warning"],
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,

@@ -7,19 +7,19 @@ pump P alone (4 operations) has the optimum 355 s.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 from test_checker import small_case, small_case_files, valid_schedule
 
 from lmas_kg.knowledge.case import Case, read_json_files
-from lmas_kg.planning.bounds import lower_bound, max_coexisting_stations
+from lmas_kg.planning.bound_facts import max_coexisting_stations
+from lmas_kg.planning.bounds import lower_bound
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.milp import MilpTooLarge, solve_milp
 from lmas_kg.planning.problem import PlanningProblem
 from lmas_kg.planning.schedule import Schedule
+from lmas_kg.planning.scheduler import plan
+from support.paths import FIXTURES
 
-FIXTURES = Path(__file__).parent / "fixtures"
 SMALL_OPTIMUM = 405.0
 P_OPTIMUM = 355.0
 
@@ -119,8 +119,7 @@ def test_the_milp_refuses_cases_beyond_its_size() -> None:
 
 
 def _plan(case: Case, time_limit_s: float) -> Schedule:
-    scheduler = pytest.importorskip("lmas_kg.planning.scheduler")
-    return scheduler.plan(case, time_limit_s=time_limit_s, threads=1)
+    return plan(case, time_limit_s=time_limit_s, threads=1)
 
 
 def test_cpsat_reaches_the_milp_optimum_on_a_tiny_case(p_optimum: Schedule) -> None:

@@ -17,8 +17,9 @@ from pathlib import Path
 
 import pytest
 
+from lmas_kg.cli.check_schedule import run_check_schedule
 from lmas_kg.knowledge.case import Case
-from lmas_kg.planning.checker import RULES, check_schedule, run_check_schedule
+from lmas_kg.planning.checker import RULES, check_schedule
 from lmas_kg.planning.schedule import (
     PlannedMove,
     PlannedOperation,

@@ -11,13 +11,13 @@ from pathlib import Path
 import pyoxigraph as ox
 import pytest
 
+from lmas_kg.cli.competency import add_competency_parser
 from lmas_kg.knowledge import competency as cq
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.store import KnowledgeStore
+from support.paths import EXAMPLE, FIXTURES
 
-FIXTURES = Path(__file__).parent / "fixtures"
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "pump-c1"
 F, H = ns.FLERMO, ns.HOL
 REFERENCE = cq.reference_dir()
 needs_reference = pytest.mark.skipif(
@@ -172,16 +172,31 @@ def test_published_columns_are_the_thesis_table(table):
     assert all(r.answers["basys"].status == "published" for r in table)
 
 
-def test_a_missing_reference_dir_shows_holontology_and_published_columns(tmp_path):
+def test_a_missing_reference_dir_shows_mason_and_msdl_as_published(tmp_path):
     missing = tmp_path / "nowhere"
     rows = cq.competency_table(missing)
-    assert all(r.answers["mason"].status == "missing" for r in rows)
+    by_key = {r.question.key: r for r in rows}
+    for key in ("mason", "msdl"):
+        assert all(r.answers[key].status == "published" for r in rows)
+    assert by_key["a"].answers["mason"].terms == ("Handling",)
+    assert by_key["a"].answers["msdl"].terms == ("Stock Material",)
+    assert not by_key["b"].answers["mason"].yes
+    assert all(r.answers["iof"].status == "missing" for r in rows)
     assert all(r.answers["holontology"].yes for r in rows)
     text = cq.format_table(rows)
-    assert "MASON" not in text and "IOF Core" not in text
-    assert "Holontology" in text and "MaRCO*" in text
+    assert "MASON*" in text and "MSDL*" in text and "MaRCO*" in text
+    assert "IOF Core" not in text and "SAREF4INMA" not in text
     report = cq.format_report(rows, missing)
-    assert f"folder {missing} is missing" in report.replace("\n", " ")
+    flat = report.replace("\n", " ")
+    assert f"folder {missing} is missing" in flat
+    assert "or its file was not found" in flat
+    assert "agree with thesis table 8" not in flat  # nothing was asked live
+
+
+@needs_reference
+def test_present_reference_files_are_answered_live(table):
+    assert all(r.answers["mason"].status == "live" for r in table)
+    assert "MASON*" not in cq.format_table(table)
 
 
 # -- command line -----------------------------------------------------------------------------
@@ -189,7 +204,7 @@ def test_a_missing_reference_dir_shows_holontology_and_published_columns(tmp_pat
 
 def _args(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    cq.add_competency_parser(parser.add_subparsers(dest="command"))
+    add_competency_parser(parser.add_subparsers(dest="command"))
     return parser.parse_args(["competency", *argv])
 
 

@@ -13,12 +13,15 @@ import re
 import shutil
 from pathlib import Path
 
+import pyoxigraph as ox
+import pyshacl
 import pytest
+import rdflib
 
 from lmas_kg.disruption import FailureSpecError, inject_failure, parse_failure
 from lmas_kg.disruption.record import build_disruption_record
 from lmas_kg.holons import hms
-from lmas_kg.holons.sparql import render
+from lmas_kg.holons.sparql import iri, render, render_query
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.loading import load_case
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -27,8 +30,8 @@ from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.run_case import run_schedule
 from lmas_kg.simulation.engine import Execution
+from support.paths import FIXTURES, ROOT
 
-FIXTURES = Path(__file__).parent / "fixtures"
 SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
 OPTIONS = {"replan_limit_s": 2.0, "charge_s": 5.0, "threads": 1}
 
@@ -74,13 +77,7 @@ def audit(store, case, record) -> None:
 
 
 def disruptions_in_graph(store) -> list[dict]:
-    rows = store.select(
-        "SELECT ?d ?strategy ?chosen ?t ?cause ?duration ?replacement WHERE { GRAPH "
-        f"<{ns.EXECUTION_GRAPH}> {{ ?d a hol:Disruption ; hol:strategy ?strategy ; "
-        "hol:chosenBy ?chosen ; hol:atTimeS ?t ; hol:cause ?cause . "
-        "OPTIONAL { ?d hol:handlingDurationS ?duration } "
-        "OPTIONAL { ?d hol:replacement ?replacement } } } ORDER BY ?t"
-    )
+    rows = store.select(render_query("disruption/disruptions"))
     return [{k: (v.value if v is not None else None) for k, v in r.items()} for r in rows]
 
 
@@ -137,16 +134,14 @@ def test_reorganization_replans_from_the_state_without_the_failed_unit(case_dir)
             assert o.start_s >= 155.0 - 1e-6
     assert all("rt1_1" not in s.equipment for s in rec.schedule.stations if s.id != "SH_1")
     assert rec.extra["superseded"][0]["makespan_s"] == 590.0
-    assert store.ask(
-        f"ASK {{ GRAPH <{ns.PLAN_GRAPH}> {{ ?new hol:supersedes ?old . ?old a hol:Schedule }} }}"
-    )
+    assert store.ask(render_query("disruption/has_superseded_plan"))
     assert rec.executed_completion_s == pytest.approx(rec.schedule.makespan_s, abs=1e-6)
 
 
 def test_a_sub_assembly_carried_to_the_failing_station_leaves_from_there(case_dir):
     # AH-0 is carried SH_1 [1, 1] -> SH_2 [2, 2] over [270, 280]; rt1_2 of SH_2 fails at 275,
     # before X_3 starts there. The re-plan puts X_3 elsewhere: the record keeps the executed
-    # leg to [2, 2] and carries AH-0 on from there (a chain of legs, planning/checker.py).
+    # leg to [2, 2] and carries AH-0 on from there (a chain of legs, planning/checker/transport.py).
     store, case, rec = run(case_dir, "rt1_2@t=275:REORGANIZATION")
     audit(store, case, rec)  # the chain passes the checker, spares allowed
     (d,) = rec.disruptions
@@ -188,10 +183,7 @@ def test_a_failure_while_the_station_forms_is_a_resetup(case_dir, at):
     spare_in = max(m.end_s for m in rec.executed.equipment_moves if m.station == "SH_1")
     assert sh1.setup_start_s == spare_in and sh1.ready_s == spare_in + 30.0
     sh1 = ns.instance_iri("holon", "SH-SH_1")
-    events = store.select(
-        f"SELECT ?from ?to WHERE {{ GRAPH <{ns.EXECUTION_GRAPH}> {{ ?e hol:ofHolon <{sh1}> ; "
-        "hol:fromState ?from ; hol:toState ?to ; hol:sequenceNumber ?n } } ORDER BY ?n"
-    )
+    events = store.select(render("holon_transitions", holon=iri(sh1)))
     chain = [(r["from"].value.rsplit("_", 1)[-1], r["to"].value.rsplit("#", 1)[-1]) for r in events]
     assert ("SETUP", "Station_FAILURE") in chain and ("FAILURE", "Station_IN_SETUP") in chain
 
@@ -285,21 +277,14 @@ def test_auto_predicts_both_and_takes_the_earlier(case_dir):
     # the decision (the re-plan budget charged to the clock)
     _, _, lf = run(case_dir, "rt1_1@AH-0-OP-X_1:LOCAL_FIX")
     assert lf.executed_completion_s <= p["LOCAL_FIX"] <= lf.executed_completion_s + 5.0 + 1e-6
-    rows = store.select(
-        f"SELECT ?s ?c WHERE {{ GRAPH <{ns.EXECUTION_GRAPH}> {{ ?d hol:hasPrediction ?p . "
-        "?p hol:forStrategy ?s ; hol:predictedCompletionS ?c } }"
-    )
-    assert {r["s"].value.rsplit("#", 1)[-1] for r in rows} == {"LOCAL_FIX", "REORGANIZATION"}
+    rows = store.select(render_query("disruption/predictions"))
+    assert {r["strategy"].value.rsplit("#", 1)[-1] for r in rows} == {"LOCAL_FIX", "REORGANIZATION"}
     assert "auto:" in disruptions_in_graph(store)[0]["cause"]
     # the event log with the disruption still conforms to the execution log's shape
-    pyshacl = pytest.importorskip("pyshacl")
-    import pyoxigraph as ox
-    import rdflib
-
     data = rdflib.Graph()
     for graph in (ns.EXECUTION_GRAPH, ns.ONTOLOGY_GRAPH):
         data.parse(data=store.dump_graph(graph, ox.RdfFormat.N_TRIPLES), format="nt")
-    shapes = rdflib.Graph().parse(Path(__file__).parents[1] / "shapes" / "execution_log.ttl")
+    shapes = rdflib.Graph().parse(ROOT / "shapes" / "execution_log.ttl")
     conforms, _, text = pyshacl.validate(data, shacl_graph=shapes, advanced=True)
     assert conforms, text
 
@@ -335,7 +320,7 @@ def test_inject_failure_from_the_api_and_the_cli(case_dir, tmp_path):
     ex.run()
     assert build_disruption_record(ex, ex.disruptions).executed_completion_s == done
 
-    from lmas_kg.cli.run import main
+    from lmas_kg.cli.main import main
 
     out = tmp_path / "out"
     args = ["run", str(case_dir), "--schedule", str(SCHEDULE), "-o", str(out)]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import pytest
 
@@ -12,15 +11,14 @@ from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import load_case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
-from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.run_case import run_case, run_schedule
 from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.engine import Execution
 from lmas_kg.simulation.noise import NoiseError, NoiseModel
 from lmas_kg.simulation.record import build_record
+from support.paths import FIXTURES
 
-FIXTURES = Path(__file__).parent / "fixtures"
 CASE = FIXTURES / "execution_tiny"
 SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
 # the rules about durations; with noise only durations differ (a unit that waits at a cell
@@ -105,15 +103,8 @@ def test_noise_specs():
             NoiseModel.parse(bad)
 
 
-def execution() -> Execution:
-    store = KnowledgeStore()
-    c = load_case(store, CASE)
-    store_schedule(store, Schedule.read(SCHEDULE))
-    return Execution(store, c)
-
-
-def test_start_pause_set_time_and_reset():
-    ex = execution()
+def test_start_pause_set_time_and_reset(tiny_execution: Execution) -> None:
+    ex = tiny_execution
     ex.run(until=100.0)
     assert ex.now == 100.0 and not ex.finished
     first = ex.transitions
@@ -127,8 +118,8 @@ def test_start_pause_set_time_and_reset():
     assert ex.finished and build_record(ex, Schedule.read(SCHEDULE)).drift_s == 0.0
 
 
-def test_pause_from_a_callback_stops_the_clock():
-    ex = execution()
+def test_pause_from_a_callback_stops_the_clock(tiny_execution: Execution) -> None:
+    ex = tiny_execution
     ex.start()
     ex.clock.at(250.0, ex.pause)
     ex.run()
@@ -150,7 +141,7 @@ def test_paced_mode_keeps_simulated_seconds_per_wall_second():
 
 
 def test_lmas_run_writes_the_record_and_both_gantt_charts(tmp_path):
-    from lmas_kg.cli.run import main
+    from lmas_kg.cli.main import main
 
     out = tmp_path / "out"
     assert main(["run", str(CASE), "--schedule", str(SCHEDULE), "-o", str(out)]) == 0

@@ -18,6 +18,7 @@ from lmas_kg.generator.params import GeneratorError, GeneratorParams, parse_prod
 from lmas_kg.generator.pumps import catalogue
 from lmas_kg.generator.summary import summary_table
 from lmas_kg.knowledge.case import FILES, Case, read_json_files
+from support.paths import ROOT
 
 # Thesis tables 13 and 14 (h8, h9: this project's completion, see planning.md).
 TABLE = {
@@ -81,10 +82,10 @@ def test_pump_catalogue_matches_table_12():
 
 
 def test_shipped_pump_data_is_the_shared_copy():
-    shared = Path(__file__).resolve().parents[2] / "shared" / "data" / "pumps.json"
+    shared = ROOT.parent / "shared" / "data" / "pumps.json"
     if not shared.is_file():
         pytest.skip("../shared is not present")
-    packaged = Path(__file__).resolve().parents[1] / "lmas_kg" / "data" / "pumps.json"
+    packaged = ROOT / "lmas_kg" / "data" / "pumps.json"
     assert packaged.read_bytes() == shared.read_bytes()
 
 

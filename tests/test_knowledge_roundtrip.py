@@ -6,30 +6,24 @@ import copy
 import json
 import random
 import time
-from pathlib import Path
 from typing import Any
 
 import pytest
 
+from lmas_kg.cli.validate import run_validate
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.knowledge.loading import export_case, load_case, read_case, submit_orders
 from lmas_kg.knowledge.mapping import case_to_triples, triples_to_case
 from lmas_kg.knowledge.store import KnowledgeStore
-from lmas_kg.knowledge.validation import ontology_graph, run_validate, validate_files
+from lmas_kg.knowledge.validation import ontology_graph, validate_files
 from lmas_kg.knowledge.violations import InvalidInput
-
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pump-c1"
+from support.paths import EXAMPLE
 
 
 @pytest.fixture
 def files() -> dict[str, Any]:
     return read_json_files(EXAMPLE)
-
-
-@pytest.fixture
-def store() -> KnowledgeStore:
-    return KnowledgeStore()
 
 
 def _knowledge(store: KnowledgeStore) -> set:

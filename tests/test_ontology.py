@@ -25,14 +25,13 @@ from lmas_kg.knowledge.ontology import (
     standalone_ontology_graph,
 )
 from lmas_kg.knowledge.resources import knowledge_dir, ontology_file
+from support.paths import FIXTURES, ROOT
 
 FLERMO = Namespace("https://w3id.org/lmas-kg/flermo#")
 HOL = Namespace("https://w3id.org/lmas-kg/hollonto#")
 ID = "https://w3id.org/lmas-kg/id/"
 XSD_DOUBLE = URIRef("http://www.w3.org/2001/XMLSchema#double")
 
-ROOT = Path(__file__).resolve().parent.parent
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
 JAVA_SOURCE = Path(__file__).resolve().parent / "java" / "DlProfileCheck.java"
 HYGIENE_QUERIES = sorted((knowledge_dir("queries") / "hygiene").glob("*.rq"))
 DECLARED_KINDS = (

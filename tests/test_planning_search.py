@@ -7,11 +7,12 @@ benchmark case; every schedule goes through `check_schedule`.
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import pytest
 from ortools.sat.python import cp_model
 
+from lmas_kg.generator.cases import benchmark_case
+from lmas_kg.generator.generate import generate
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.greedy import greedy, greedy_exact
@@ -20,9 +21,9 @@ from lmas_kg.planning.problem import PlanningProblem, PlanningState
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.realise import realise
 from lmas_kg.planning.scheduler import plan
-from lmas_kg.planning.slot_model import PlanningModel, exact_in_ticks, map_hint, slot_pool
-
-FIXTURES = Path(__file__).parent / "fixtures"
+from lmas_kg.planning.slot_model import PlanningModel
+from lmas_kg.planning.slot_pool import exact_in_ticks, map_hint, slot_pool
+from support.paths import FIXTURES
 
 
 def _files(n_asm: int = 2, earliest: float = 0.0, slow_setup: float = 40.0) -> dict:
@@ -205,9 +206,7 @@ def test_the_empty_state_is_planning_from_scratch() -> None:
 
 
 def test_a_generated_benchmark_case_is_planned_validly() -> None:
-    generate = pytest.importorskip("lmas_kg.generator.generate")
-    cases = pytest.importorskip("lmas_kg.generator.cases")
-    case = generate.generate(cases.benchmark_case("l4").params(), 0, name="l4")
+    case = generate(benchmark_case("l4").params(), 0, name="l4")
     s = plan(case, time_limit_s=12)
     _valid(case, s)
     assert s.status in ("optimal", "feasible")
@@ -250,9 +249,7 @@ def test_a_non_whole_tick_duration_gives_no_exact_bound() -> None:
 def test_the_exact_list_scheduler_gives_valid_plans_on_a_generated_case() -> None:
     import random
 
-    generate = pytest.importorskip("lmas_kg.generator.generate")
-    cases = pytest.importorskip("lmas_kg.generator.cases")
-    case = generate.generate(cases.benchmark_case("l7").params(), 0, name="l7")
+    case = generate(benchmark_case("l7").params(), 0, name="l7")
     inst = Instance.build(PlanningProblem.from_case(case))
     rng = random.Random(1)
     for kw in ({}, {"noise": 0.3, "window": 5000}, {"noise": 0.6, "penalty": 1.0}):

@@ -4,7 +4,7 @@ import pyoxigraph as ox
 import pytest
 
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.store import KnowledgeStore
+from lmas_kg.knowledge.store import KnowledgeStore, StoreError
 
 EX = "https://example.org/"
 
@@ -56,3 +56,58 @@ def test_reloading_the_ontology_does_not_duplicate_it(tmp_path):
     size = first.graph_size(ns.ONTOLOGY_GRAPH)
     del first
     assert KnowledgeStore(tmp_path / "db").graph_size(ns.ONTOLOGY_GRAPH) == size
+
+
+def _knowledge(store: KnowledgeStore) -> set[str]:
+    rows = store.select(f"SELECT ?s WHERE {{ GRAPH <{ns.KNOWLEDGE_GRAPH}> {{ ?s ?p ?o }} }}")
+    return {r["s"].value.removeprefix(EX) for r in rows}
+
+
+def _insert(name: str) -> str:
+    return f'INSERT DATA {{ GRAPH <{ns.KNOWLEDGE_GRAPH}> {{ <{EX}{name}> <{EX}p> "x" }} }}'
+
+
+def test_a_transaction_applies_its_writes_together_at_its_end():
+    store = KnowledgeStore()
+    with store.transaction() as unit:
+        unit.update(_insert("a"))
+        unit.add_quads([ox.Quad(*_triple("b", "2"), ox.NamedNode(ns.KNOWLEDGE_GRAPH))])
+        assert _knowledge(store) == set()  # staged, not yet visible
+    assert _knowledge(store) == {"a", "b"}
+
+
+def test_a_transaction_that_raises_writes_nothing():
+    store = KnowledgeStore()
+    before = set(store.quads())
+    with pytest.raises(RuntimeError), store.transaction() as unit:
+        unit.update(_insert("a"))
+        raise RuntimeError("the use case failed half way")
+    assert set(store.quads()) == before
+
+
+def test_a_transaction_whose_update_is_broken_writes_nothing():
+    store = KnowledgeStore()
+    before = set(store.quads())
+    with pytest.raises(SyntaxError), store.transaction() as unit:
+        unit.update(_insert("a"))
+        unit.update("INSERT DATA { broken")
+    assert set(store.quads()) == before
+
+
+def test_transactions_nest_into_one_unit():
+    store = KnowledgeStore()
+    with store.transaction() as outer:
+        outer.update(_insert("a"))
+        with outer.transaction() as inner:
+            inner.update(_insert("b"))
+        assert _knowledge(store) == set()
+    assert _knowledge(store) == {"a", "b"}
+
+
+def test_writing_through_an_ended_transaction_is_an_error():
+    store = KnowledgeStore()
+    with store.transaction() as unit:
+        pass
+    with pytest.raises(StoreError):
+        unit.update(_insert("late"))
+    assert _knowledge(store) == set()

@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import json
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import pyoxigraph as ox
@@ -19,8 +18,8 @@ from lmas_kg.knowledge.mapping import f, map_case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import shacl_violations, validate_case_dir, validate_files
 from lmas_kg.knowledge.violations import InvalidInput, Violation
+from support.paths import EXAMPLE
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "pump-c1"
 BASE = read_json_files(EXAMPLE)
 
 Files = dict[str, Any]
@@ -496,6 +495,26 @@ def test_enough_equipment_compares_the_count_with_the_units():
     messages = _rules_and_messages(validate_files(_mutated(one_rt3)), "enough-equipment")
     named = sorted(m.split("'")[1] for _, m in messages)
     assert named == ["C_1_5", "C_1_6", "C_1_7"]
+
+
+def test_a_station_type_asking_for_more_units_than_there_are_is_its_own_error():
+    # STATION_TYPE_2 needs two rt3 units and one is left: the error is in station_type.json
+    # at that requirement, with the numbers; the orders it then cannot serve come after it.
+    def one_rt3(fs: Files) -> None:
+        units = fs["assembly_equipment.json"]
+        units.remove(next(u for u in units if u["equipment_type"] == "rt3"))
+
+    violations = validate_files(_mutated(one_rt3))
+    first = violations[0]
+    assert (first.file, first.location, first.rule) == (
+        "station_type.json",
+        "/1/equipment/1",
+        "equipment-available",
+    )
+    assert "'STATION_TYPE_2'" in first.message and "'rt3'" in first.message
+    assert "needs 2 unit(s)" in first.message and "has 1" in first.message
+    assert [v.rule for v in violations[1:]] == ["enough-equipment"] * 3
+    assert all(v.file == "customer_order.json" for v in violations[1:])
 
 
 def test_the_data_graph_holds_the_case_and_the_ontology_class_membership_only():

@@ -12,11 +12,13 @@ from lmas_kg.service import Service
 
 
 def get_service(request: Request) -> Service:
-    return request.app.state.service
+    service: Service = request.app.state.service  # set by create_app's lifespan
+    return service
 
 
 def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
+    settings: Settings = request.app.state.settings  # set by create_app
+    return settings
 
 
 ServiceDep = Annotated[Service, Depends(get_service)]

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import json
 import re
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -14,9 +15,11 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from lmas_kg.knowledge.sparql_endpoint import ProtocolError
+from lmas_api.sparql_protocol import ProtocolError
 from lmas_kg.knowledge.violations import InvalidInput
 from lmas_kg.service import Conflict, NotFound, ServiceError
+
+E = TypeVar("E", bound=Exception)
 
 PROBLEM = "application/problem+json"
 TYPE_BASE = "https://w3id.org/lmas-kg/problems/"
@@ -146,11 +149,22 @@ def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
 
 
 def install(app: FastAPI) -> None:
-    app.add_exception_handler(InvalidInput, _invalid_input)
-    app.add_exception_handler(RequestValidationError, _request_invalid)
-    app.add_exception_handler(ServiceError, _service_error)
-    app.add_exception_handler(ProtocolError, _protocol_error)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
+    _handle(app, InvalidInput, _invalid_input)
+    _handle(app, RequestValidationError, _request_invalid)
+    _handle(app, ServiceError, _service_error)
+    _handle(app, ProtocolError, _protocol_error)
+    _handle(app, StarletteHTTPException, _http_error)
+
+
+def _handle(app: FastAPI, kind: type[E], handler: Callable[[Request, E], JSONResponse]) -> None:
+    """Answer exceptions of `kind` with `handler` (typed for `kind`: Starlette's handlers
+    take any exception)."""
+
+    def handle(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, kind)  # Starlette calls it for `kind` only
+        return handler(request, exc)
+
+    app.add_exception_handler(kind, handle)
 
 
 class BodySizeLimit:

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from lmas_kg.cli import Subparsers
 from lmas_kg.generator.cases import CASE_IDS, benchmark_case
 from lmas_kg.generator.generate import generate
 from lmas_kg.generator.params import (
@@ -59,7 +60,7 @@ _FIELD_FLAGS = (
 )
 
 
-def add_generate_parser(subparsers: Any) -> argparse.ArgumentParser:
+def add_generate_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     """Add `generate` to an argparse sub-parser collection; returns the new parser."""
     d = _DEFAULTS
     p = subparsers.add_parser(
@@ -311,15 +312,3 @@ def run_generate(args: argparse.Namespace) -> int:
         f"-> {args.out_dir}"
     )
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m lmas_kg.cli.generate generate ...`)."""
-    parser = argparse.ArgumentParser(prog="lmas")
-    add_generate_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
-Handler = Callable[[argparse.Namespace], int]
+from lmas_kg.cli import Handler, Subparsers
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from lmas_kg.knowledge.validation import run_validate
+    from lmas_kg.cli.validate import run_validate
 
     return run_validate(Path(args.case_dir))
 
@@ -36,12 +35,12 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _check_schedule(args: argparse.Namespace) -> int:
-    from lmas_kg.planning.checker import run_check_schedule
+    from lmas_kg.cli.check_schedule import run_check_schedule
 
     return run_check_schedule(Path(args.case_dir), Path(args.schedule))
 
 
-def _add_simple_commands(sub: argparse._SubParsersAction) -> None:
+def _add_simple_commands(sub: Subparsers) -> None:
     p = sub.add_parser("validate", help="check a case folder: JSON shape, then SHACL shapes")
     p.add_argument("case_dir")
     p.set_defaults(handler=_validate)
@@ -68,10 +67,10 @@ def _add_simple_commands(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from lmas_kg import __version__
+    from lmas_kg.cli.competency import add_competency_parser
     from lmas_kg.cli.generate import add_generate_parser
     from lmas_kg.cli.run import add_run_parser
     from lmas_kg.cli.serve import add_serve_parser
-    from lmas_kg.knowledge.competency import add_competency_parser
 
     parser = argparse.ArgumentParser(
         prog="lmas",
@@ -90,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.handler(args)
+        handler: Handler = args.handler
+        return handler(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -48,8 +48,7 @@ def summary(schedule: Schedule) -> str:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from lmas_kg.knowledge.loading import load_case
-    from lmas_kg.knowledge.mapping import read_case
+    from lmas_kg.knowledge.loading import load_case, read_case
     from lmas_kg.knowledge.store import KnowledgeStore
     from lmas_kg.knowledge.violations import InvalidInput
     from lmas_kg.planning.plan_graph import read_schedule, store_schedule

@@ -1,11 +1,20 @@
-"""The `lmas run` subcommand's parser; everything heavy is imported when it runs."""
+"""`lmas run`: its parser, the run, and the summary it prints; the use case itself is
+`lmas_kg.service.run_case`, imported when the command runs so that `lmas --help` stays quick."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from lmas_kg.cli import Subparsers
+
+if TYPE_CHECKING:
+    from lmas_kg.simulation.record import ExecutionRecord
 
 
-def add_run_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "run", help="plan a case and execute the plan with the holons (simulation)"
     )
@@ -48,18 +57,80 @@ def add_run_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
     return p
 
 
+def report(record: ExecutionRecord) -> str:
+    """What `lmas run` prints: the plan, the execution and each disruption in a few lines."""
+    s = record.schedule
+    x = record.extra
+
+    def num(v: float | None, unit: str = " s") -> str:
+        return "-" if v is None else f"{v:.1f}{unit}"
+
+    gap = "-" if s.gap is None else f"{100 * s.gap:.2f} %"
+    drift_pct = "-" if record.drift_pct is None else f"{record.drift_pct:.3f} %"
+    lines = [
+        f"case {record.case}: {s.status}, {len(s.stations)} stations, "
+        f"{len(s.operations)} operations, {len(s.transports)} transports",
+        f"  planned makespan  {num(s.makespan_s)}   lower bound {num(s.lower_bound_s)}   gap {gap}",
+        f"  executed          {num(record.executed_completion_s)}   "
+        f"drift {num(record.drift_s)} ({drift_pct})"
+        + (f"   noise {x['noise']} seed {x['seed']}" if x.get("noise") else ""),
+        f"  transitions       {record.transitions} (each one SPARQL update), "
+        f"{x.get('sparql_queries', 0)} rule queries, {x.get('store_quads', 0)} quads in the store",
+        f"  wall time         {record.wall_time_s:.3f} s execution"
+        + (f", {x['planning_wall_s']:.1f} s planning" if x.get("planning_wall_s") else "")
+        + f"   ({num(x.get('simulated_s_per_wall_s'), '')} simulated s per wall s)",
+    ]
+    for d in record.disruptions:
+        if d.get("strategy") is None:
+            continue
+        pred = d.get("predicted") or {}
+        shown = ", ".join(f"{k} {v:.1f} s" for k, v in pred.items() if v is not None)
+        lines.append(
+            f"  disruption        {d['unit']} at {d['at_s']:.1f} s ({d.get('station') or '-'}): "
+            f"{d['strategy']} by {d['chosen_by']}, handled in {num(d['handling_duration_s'])}"
+            + (f", replacement {d['replacement']}" if d.get("replacement") else "")
+            + (f"; predicted {shown}" if shown else "")
+            + (f"; {d['fallback']}" if d.get("fallback") else "")
+        )
+    return "\n".join(lines)
+
+
 def _run(args: argparse.Namespace) -> int:
-    from lmas_kg.service.run_case import run_command
+    from lmas_kg.disruption import FailureSpecError, parse_failure
+    from lmas_kg.planning.schedule import Schedule
+    from lmas_kg.service.run_case import RunError, run_case, write_outputs
+    from lmas_kg.simulation.noise import NoiseError
 
-    return run_command(args)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="lmas")
-    add_run_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.handler(args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        failures = [parse_failure(f) for f in (getattr(args, "fail", None) or [])]
+    except FailureSpecError as exc:
+        print(f"lmas run: {exc}", file=sys.stderr)
+        return 1
+    disruption = {
+        "replan_limit_s": getattr(args, "replan_limit", None) or args.time_limit,
+        "threads": args.threads,
+        "seed": args.seed,
+        "charge_factor": getattr(args, "charge_factor", 1.0),
+        "charge_s": getattr(args, "charge_s", None),
+    }
+    try:
+        schedule = Schedule.read(Path(args.schedule)) if args.schedule else None
+        record = run_case(
+            args.case_dir,
+            noise=args.noise,
+            seed=args.seed,
+            time_limit_s=args.time_limit,
+            threads=args.threads,
+            out_dir=None,
+            schedule=schedule,
+            failures=failures,
+            disruption=disruption,
+        )
+    except (RunError, NoiseError, OSError, ValueError) as exc:
+        print(f"lmas run: {exc}", file=sys.stderr)
+        return 1
+    out = Path(args.output) if args.output else Path(args.case_dir) / "run"
+    written = write_outputs(record, out)
+    print(report(record))
+    print("  wrote " + ", ".join(str(p) for p in written))
+    return 0

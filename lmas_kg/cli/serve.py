@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
+
+from lmas_kg.cli import Subparsers
 
 
-def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
+def add_serve_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("serve", help="run the REST API, SPARQL endpoint and operator page")
     p.add_argument("--store", default=None,
                    help="store folder (default ./lmas-store; ':memory:' for none)")  # fmt: skip
@@ -35,6 +36,7 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
+
     from lmas_api.main import create_app
     from lmas_api.settings import Settings
 
@@ -59,15 +61,3 @@ def run_serve(args: argparse.Namespace) -> int:
         create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
     )
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m lmas_kg.cli.serve serve ...`)."""
-    parser = argparse.ArgumentParser(prog="lmas")
-    add_serve_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.handler(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

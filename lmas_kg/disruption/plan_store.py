@@ -13,29 +13,22 @@ plan cancelled and those of the new plan registered (only for what has not begun
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import pyoxigraph as ox
 
 from lmas_kg.holons import broker
 from lmas_kg.holons.bus import PlannedTimeReached
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import dbl, iri, text
+from lmas_kg.holons.sparql import bound, dbl, iri, render_query, text
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import schedule_to_triples
-from lmas_kg.planning.schedule import Schedule
+from lmas_kg.planning.schedule import PlannedTransport, Schedule
 
 STATION_INIT = state_iri("station", "INIT")
 STATION_RESOLVED = state_iri("station", "RESOLVED")
-
-
-def render(name: str, **params: str) -> str:
-    """`queries/disruption/<name>.rq` with its `$parameters` bound (as holons.sparql.render)."""
-    from lmas_kg.holons.sparql import _PARAM
-
-    body = query(f"disruption/{name}.rq")
-    return _PARAM.sub(lambda m: params.get(m.group(1), m.group(0)), body)
 
 
 def default_iris(schedule: Schedule) -> tuple[list[str], list[str]]:
@@ -55,7 +48,7 @@ def match_iris(
 ) -> tuple[list[str], list[str]]:
     """IRIs for `new`'s moves and transports: an old one's where `new` keeps it, else fresh."""
     by_pair = {(m.equipment, m.station): old_moves[i] for i, m in enumerate(old.equipment_moves)}
-    moves = []
+    moves: list[str] = []
     used: set[str] = set()
     for i, m in enumerate(new.equipment_moves):
         it = by_pair.get((m.equipment, m.station))  # a unit moves to a station once
@@ -64,7 +57,7 @@ def match_iris(
         used.add(it)
         moves.append(it)
 
-    def key(t):
+    def key(t: PlannedTransport) -> tuple[object, ...]:
         return (
             t.assembly,
             t.transporter,
@@ -74,7 +67,7 @@ def match_iris(
         )
 
     tr_key = {key(t): old_transports[i] for i, t in enumerate(old.transports)}
-    transports = []
+    transports: list[str] = []
     for i, t in enumerate(new.transports):
         it = tr_key.get(key(t))  # begun ones are copied with their executed start
         if it is None or it in used:
@@ -89,7 +82,7 @@ def store_plan(
     schedule: Schedule,
     move_iris: list[str],
     transport_iris: list[str],
-    superseded: list[tuple[str, Schedule]] = (),
+    superseded: Sequence[tuple[str, Schedule]] = (),
 ) -> None:
     """Replace the plan graph by `schedule`, its moves and transports named by the given
     IRIs; the schedules it supersedes are kept there by their figures (hol:supersedes)."""
@@ -99,20 +92,22 @@ def store_plan(
     for i, it in enumerate(transport_iris):
         rename[ns.instance_iri("transport", str(i))] = it
 
-    def node(term):
-        if isinstance(term, ox.NamedNode) and term.value in rename:
-            return ox.NamedNode(rename[term.value])
-        return term
+    def node(term: ox.NamedNode) -> ox.NamedNode:
+        return ox.NamedNode(rename[term.value]) if term.value in rename else term
 
     triples = [
-        ox.Triple(node(t.subject), t.predicate, node(t.object))
+        ox.Triple(
+            node(t.subject) if isinstance(t.subject, ox.NamedNode) else t.subject,
+            t.predicate,
+            node(t.object) if isinstance(t.object, ox.NamedNode) else t.object,
+        )
         for t in schedule_to_triples(schedule)
     ]
     store.replace_graph(ns.PLAN_GRAPH, triples)
     for ident, old in superseded:
         store.update(
-            render(
-                "supersede",
+            render_query(
+                "disruption/supersede",
                 old=iri(ns.instance_iri("schedule", ident)),
                 id=text(ident),
                 case=text(old.case),
@@ -131,14 +126,9 @@ def cancel_planned_wakeups(system: HolonSystem) -> int:
     )
 
 
-def cancel_timers(system: HolonSystem, fn, *args) -> int:
-    """Cancel the clock's pending calls of `fn(*args)` (e.g. an arrival of a broken unit)."""
-    return system.clock.cancel_where(lambda t: t.fn == fn and t.args == args)
-
-
 def put_in_force(system: HolonSystem) -> None:
     """The broker distributes the plan now in the plan graph to the running holons."""
-    system.store.update(render("create_station_holons"))
+    system.store.update(render_query("disruption/create_station_holons"))
     local = system.local
     local.__dict__.update(broker.read_local_schedules(system).__dict__)
     cancel_planned_wakeups(system)
@@ -146,9 +136,9 @@ def put_in_force(system: HolonSystem) -> None:
     current = system.writer.current
     states = {}
     for r in system.store.select(
-        render("holons_of_class", **{"class": iri(ns.HOL + "StationHolon")})
+        render_query("disruption/holons_of_class", **{"class": iri(ns.HOL + "StationHolon")})
     ):
-        states[r["holon"].value] = r["state"].value
+        states[bound(r, "holon")] = bound(r, "state")
     for op in local.ops.values():
         if op.iri not in started:
             clock.at(op.start, publish, PlannedTimeReached("operation", op.iri))

@@ -1,7 +1,7 @@
-"""The run record of an execution with disruptions (`execution.json`, execution.md).
+"""The run record of an execution with disruptions (`execution.json`, docs/execution.md).
 
 `executed` says what really happened, in the schedule JSON's shape, and stays valid by the
-rules of planning.md (with `allow_spares=True`):
+rules of docs/planning.md (with `allow_spares=True`):
 
 - a station repaired by a local fix is listed as formed twice: up to the failure with the
   failed unit (`failed_unit`, `left_s`), then re-formed at the same cell with the spare
@@ -24,54 +24,64 @@ from __future__ import annotations
 import copy
 from typing import Any
 
+from lmas_kg.disruption.run import Formation, LocalFixEntry
+from lmas_kg.disruption.switch import SwitchMechanism
 from lmas_kg.planning.schedule import PlannedMove, PlannedStation, Schedule
-from lmas_kg.simulation.record import ExecutionRecord, _r, build_record, executed_schedule
+from lmas_kg.simulation.engine import Execution
+from lmas_kg.simulation.record import ExecutionRecord, build_record, executed_schedule, round_s
 
 
-def executed_with_disruptions(ex, smh) -> Schedule:
-    base = executed_schedule(ex, smh.schedule)
+def _replaced(fix: LocalFixEntry) -> dict[str, Any]:
+    return {
+        "unit": fix.failed,
+        "left_s": round_s(fix.t),
+        "replacement": fix.spare,
+        "arrived_s": round_s(fix.arrived),
+    }
+
+
+def _until_the_failure(
+    ident: str, like: PlannedStation, seg: Formation, fix: LocalFixEntry, extra: dict[str, Any]
+) -> PlannedStation:
+    """Station `like` as formed (`seg`) up to the failure of `fix`."""
+    return PlannedStation(
+        ident,
+        like.station_type,
+        like.cell,
+        sorted(dict.fromkeys(seg.members)),
+        seg.setup_start,  # type: ignore[arg-type]  # None (null) only if it failed unready
+        seg.ready,  # type: ignore[arg-type]
+        fix.t,
+        extra,
+    )
+
+
+def executed_with_disruptions(ex: Execution, smh: SwitchMechanism) -> Schedule:
+    run = smh.run
+    base = executed_schedule(ex, run.schedule)
     out = copy.deepcopy(base)
     case = ex.case
     speed = {e.id: e.speed_m_s for e in case.equipment_types}
     utype = {u.id: u.equipment_type for u in case.equipment}
     current: dict[str, str] = {}  # station id -> id of its latest formation
     counts: dict[str, int] = {}
-    for fix in sorted(smh.lf_log, key=lambda f: f["t"]):
-        sid = fix["station"]
+    for fix in sorted(run.fixes, key=lambda f: f.t):
+        sid = fix.station
         cur_id = current.get(sid, sid)
         st = next((s for s in out.stations if s.id == cur_id), None)
-        t, failed, spare = fix["t"], fix["failed"], fix["spare"]
-        seg = fix.get("segment")
+        t, failed, seg = fix.t, fix.failed, fix.formation
         if st is None:  # never set up again (its resetup was interrupted): up to the failure
-            plan = next((s for s in smh.schedule.stations if s.id == sid), None)
-            if seg is not None and plan is not None and seg["ready"] is not None:
-                out.stations.append(
-                    PlannedStation(
-                        cur_id,
-                        plan.station_type,
-                        plan.cell,
-                        sorted(dict.fromkeys(seg["members"])),
-                        seg["setup_start"],
-                        seg["ready"],
-                        t,
-                        {"failed_unit": failed, "left_s": _r(t)},
-                    )
-                )
+            plan = next((s for s in run.schedule.stations if s.id == sid), None)
+            if seg is not None and plan is not None and seg.ready is not None:
+                extra = {"failed_unit": failed, "left_s": round_s(t)}
+                out.stations.append(_until_the_failure(cur_id, plan, seg, fix, extra))
             continue
-        if fix["kind"] == "no-work" and seg is not None:
+        if fix.kind == "no-work" and seg is not None:
             st.equipment = sorted(dict.fromkeys([*st.equipment, failed]))
-            st.extra = {**st.extra, "failed_unit": failed, "left_s": _r(t)}
+            st.extra = {**st.extra, "failed_unit": failed, "left_s": round_s(t)}
             continue
-        if fix["kind"] == "forming" or seg is None:
-            st.extra = {
-                **st.extra,
-                "replaced": {
-                    "unit": failed,
-                    "left_s": _r(t),
-                    "replacement": spare,
-                    "arrived_s": _r(fix.get("arrived")),
-                },
-            }
+        if fix.kind == "forming" or seg is None:
+            st.extra = {**st.extra, "replaced": _replaced(fix)}
             out.equipment_moves = [
                 m
                 for m in out.equipment_moves
@@ -81,17 +91,9 @@ def executed_with_disruptions(ex, smh) -> Schedule:
         counts[sid] = counts.get(sid, 0) + 1
         new_id = f"{sid}-R{counts[sid]}"
         current[sid] = new_id
-        stayed = [u for u in seg["members"] if u != failed]
-        first = PlannedStation(
-            cur_id,
-            st.station_type,
-            st.cell,
-            sorted(dict.fromkeys(seg["members"])),
-            seg["setup_start"],
-            seg["ready"],
-            t,
-            {**st.extra, "failed_unit": failed, "left_s": _r(t), "continued_as": new_id},
-        )
+        stayed = [u for u in seg.members if u != failed]
+        extra = {**st.extra, "failed_unit": failed, "left_s": round_s(t), "continued_as": new_id}
+        first = _until_the_failure(cur_id, st, seg, fix, extra)
         second = PlannedStation(
             new_id,
             st.station_type,
@@ -100,15 +102,7 @@ def executed_with_disruptions(ex, smh) -> Schedule:
             st.setup_start_s,
             st.ready_s,
             st.dissolve_s,
-            {
-                "re_formed_from": cur_id,
-                "replaced": {
-                    "unit": failed,
-                    "left_s": _r(t),
-                    "replacement": spare,
-                    "arrived_s": _r(fix.get("arrived")),
-                },
-            },
+            {"re_formed_from": cur_id, "replaced": _replaced(fix)},
         )
         i = out.stations.index(st)
         out.stations[i : i + 1] = [first, second]
@@ -127,17 +121,21 @@ def executed_with_disruptions(ex, smh) -> Schedule:
     for m in out.equipment_moves:
         v = speed.get(utype.get(m.equipment, ""), 0.0)
         if v > 0:
-            travel = case.shop_floor.distance_m(tuple(m.from_cell), tuple(m.to_cell)) / v
+            a, b = m.from_cell, m.to_cell
+            travel = case.shop_floor.distance_m((a[0], a[1]), (b[0], b[1])) / v
             if m.end_s - m.start_s > travel + 1e-6:
                 m.start_s = m.end_s - travel
     out.equipment_moves.sort(key=lambda m: (m.start_s, m.equipment))
     return out
 
 
-def build_disruption_record(ex, smh, *, extra: dict[str, Any] | None = None) -> ExecutionRecord:
+def build_disruption_record(
+    ex: Execution, smh: SwitchMechanism, *, extra: dict[str, Any] | None = None
+) -> ExecutionRecord:
     """`build_record` for the plan in force at the end, with the disruptions, the executed
     schedule as above, and completion and drift against the original plan."""
-    record = build_record(ex, smh.schedule, extra=extra)
+    run = smh.run
+    record = build_record(ex, run.schedule, extra=extra)
     record.executed = executed_with_disruptions(ex, smh)
     planned = smh.original.makespan_s
     if planned is None:
@@ -147,15 +145,15 @@ def build_disruption_record(ex, smh, *, extra: dict[str, Any] | None = None) -> 
     complete = done >= {o.id for o in smh.original.operations}
     completion = record.executed.makespan_s if ex.finished and complete else None
     record.executed_completion_s = completion
-    record.drift_s = None if completion is None else _r(completion - planned)
+    record.drift_s = None if completion is None else round_s(completion - planned)
     record.drift_pct = (
-        None if record.drift_s is None or not planned else _r(100.0 * record.drift_s / planned)
+        None if record.drift_s is None or not planned else round_s(100.0 * record.drift_s / planned)
     )
-    record.disruptions = [{k: v for k, v in e.items() if k != "iri"} for e in smh.records]
-    record.extra["replanned_completion_s"] = smh.schedule.makespan_s
+    record.disruptions = [{k: v for k, v in e.items() if k != "iri"} for e in run.records]
+    record.extra["replanned_completion_s"] = run.schedule.makespan_s
     record.extra["superseded"] = [
         {"id": ident, "makespan_s": s.makespan_s, "status": s.status, "schedule": s.to_json()}
-        for ident, s in smh.superseded
+        for ident, s in run.superseded
     ]
-    record.extra["prediction_wall_s"] = round(smh.prediction_wall_s, 3)
+    record.extra["prediction_wall_s"] = round(run.prediction_wall_s, 3)
     return record

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from lmas_kg.knowledge.case import Case
+from lmas_kg.planning.schedule import Schedule
+
 STRATEGIES = ("LOCAL_FIX", "REORGANIZATION", "AUTO")
 _ALIASES = {"LF": "LOCAL_FIX", "RO": "REORGANIZATION", "REORG": "REORGANIZATION"}
 
@@ -81,7 +84,7 @@ def parse_failure(text: str) -> FailureSpec:
     return FailureSpec(unit, at_s, operation, strategy)
 
 
-def unit_problem(case, unit_id: str) -> tuple[str, str, str] | None:
+def unit_problem(case: Case, unit_id: str) -> tuple[str, str, str] | None:
     """Why unit `unit_id` cannot fail in this case, as (where, rule, message), or None: it
     must be an equipment unit of the case, and not a transporter (failures are those of
     station equipment, thesis UC2; a transporter failing is not modelled)."""
@@ -101,7 +104,7 @@ def unit_problem(case, unit_id: str) -> tuple[str, str, str] | None:
     return None
 
 
-def check_failure(case, schedule, spec: FailureSpec) -> None:
+def check_failure(case: Case, schedule: Schedule, spec: FailureSpec) -> None:
     """`FailureSpecError` unless `spec` names a unit that can fail (`unit_problem`) and, if
     at the end of an operation, a planned one."""
     problem = unit_problem(case, spec.unit)

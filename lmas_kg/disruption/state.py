@@ -16,12 +16,14 @@ of the form new >= frozen.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
-from lmas_kg.holons.sparql import render, value
+from lmas_kg.holons.sparql import bound, render, value
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.case import Case, EquipmentUnit
 from lmas_kg.planning.problem import PlanningState
-from lmas_kg.planning.schedule import PlannedTransport, Schedule
+from lmas_kg.planning.schedule import Cell, PlannedTransport, Schedule
+from lmas_kg.simulation.engine import Execution
 
 EPS_S = 1e-3  # `now` for the planner is the failure time plus this (strictly after it)
 
@@ -30,8 +32,13 @@ def _station_iri(station_id: str) -> str:
     return ns.instance_iri("station", station_id)
 
 
+def _cell(xs: Sequence[int]) -> Cell:
+    """A cell as a tuple (a schedule read from JSON may hold lists)."""
+    return xs[0], xs[1]
+
+
 def as_executed(
-    ex, plan: Schedule, move_iris: list[str], transport_iris: list[str], now: float
+    ex: Execution, plan: Schedule, move_iris: list[str], transport_iris: list[str], now: float
 ) -> Schedule:
     """The plan in force rewritten with what really happened up to `now` (see module doc)."""
     world = ex.world
@@ -40,10 +47,10 @@ def as_executed(
     # operations: executed, running, or not begun
     executed: dict[str, tuple[float, float | None]] = {}
     for row in ex.store.select(render("executed_operations")):
-        start = value(row.get("start"))
-        if start is not None:
-            end = value(row.get("end"))
-            executed[value(row["id"])] = (float(start), None if end is None else float(end))
+        began = value(row.get("start"))
+        if began is not None:
+            ended = value(row.get("end"))
+            executed[bound(row, "id")] = (float(began), None if ended is None else float(ended))
     running_end = {ex.system.local.ops[op].id: end for op, (_, end) in world.running.items()} | {
         ex.system.local.ops[op].id: now + rest for op, rest in world.held.items()
     }
@@ -77,15 +84,15 @@ def as_executed(
     for s in out.stations:
         if "abandoned" in s.extra:  # never formed: its times are when its units got there
             continue
-        rec = world.stations.get(_station_iri(s.id))
+        formed = world.stations.get(_station_iri(s.id))
         setup = s.ready_s - s.setup_start_s
-        if rec is not None and rec.setup_start is not None:
-            s.setup_start_s = rec.setup_start
-            s.ready_s = rec.ready if rec.ready is not None else rec.setup_start + setup
+        if formed is not None and formed.setup_start is not None:
+            s.setup_start_s = formed.setup_start
+            s.ready_s = formed.ready if formed.ready is not None else formed.setup_start + setup
         elif s.setup_start_s < later:
             s.setup_start_s, s.ready_s = later, later + setup
-        if rec is not None and rec.dissolve is not None:
-            s.dissolve_s = rec.dissolve
+        if formed is not None and formed.dissolve is not None:
+            s.dissolve_s = formed.dissolve
         else:
             s.dissolve_s = max(s.dissolve_s, later, s.ready_s)
     for i, m in enumerate(out.equipment_moves):
@@ -111,7 +118,7 @@ def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) ->
     back at A (no planned transport) a leg B -> A is added. A leg is given to a transporter
     that can reach B empty after the sub-assembly arrived and deliver it before the next
     operation starts without delaying its other trips, the planner's own first (then the
-    earliest delivery); the checker accepts such a chain of legs (planning/checker.py)."""
+    earliest delivery); the checker accepts such a chain of legs (planning/checker/transport.py)."""
     stranded = state.stranded
     if not stranded:
         return schedule
@@ -126,8 +133,9 @@ def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) ->
         for u in case.equipment
         if (et := types.get(u.equipment_type)) is not None and et.is_transporter
     ]
-    cell_of_station = {s.id: tuple(s.cell) for s in out.stations}
-    hist = {(t.assembly, t.start_s) for t in (state.history.transports or [])}
+    cell_of_station = {s.id: _cell(s.cell) for s in out.stations}
+    begun = state.history.transports if state.history is not None else []
+    hist = {(t.assembly, t.start_s) for t in begun}
     for asm, (cell, free_at, transporter) in stranded.items():
         nxt = min(
             (o for o in out.operations if o.assembly == asm and o.id not in state.operations),
@@ -163,10 +171,10 @@ def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) ->
 def _free_leg(
     case: Case,
     schedule: Schedule,
-    carriers: list,
+    carriers: list[EquipmentUnit],
     speed: dict[str, float],
-    src: tuple,
-    dst: tuple,
+    src: Cell,
+    dst: Cell,
     earliest: float,
     deadline: float,
     prefer: str | None,
@@ -174,20 +182,20 @@ def _free_leg(
     """(transporter, start, end) of a leg src -> dst starting no earlier than `earliest` and
     ending by `deadline`, in a gap of a transporter's trips that its empty travel allows."""
     dist = case.shop_floor.distance_m
-    best: tuple | None = None
+    best: tuple[tuple[bool, float], tuple[str, float, float]] | None = None
     for u in carriers:
         v = speed.get(u.id, 1.0)
         trips = sorted(
             (t for t in schedule.transports if t.transporter == u.id),
             key=lambda t: (t.start_s, t.end_s),
         )
-        place, free = tuple(u.location), 0.0
+        place, free = _cell(u.location), 0.0
         for i in range(len(trips) + 1):
             start = max(earliest, free + dist(place, src) / v)
             end = start + dist(src, dst) / v
             nxt = trips[i] if i < len(trips) else None
             fits = end <= deadline + 1e-9 and (
-                nxt is None or end + dist(dst, tuple(nxt.from_cell)) / v <= nxt.start_s + 1e-9
+                nxt is None or end + dist(dst, _cell(nxt.from_cell)) / v <= nxt.start_s + 1e-9
             )
             if fits:
                 key = (u.id != prefer, end)
@@ -196,7 +204,7 @@ def _free_leg(
                 break
             if nxt is None:
                 break
-            place, free = tuple(nxt.to_cell), nxt.end_s
+            place, free = _cell(nxt.to_cell), nxt.end_s
     return None if best is None else best[1]
 
 
@@ -206,8 +214,10 @@ def shifted(schedule: Schedule, state: PlanningState, charge_s: float) -> Schedu
     if charge_s <= 0:
         return out
     now = state.now_s
-    hist_moves = {(m.equipment, m.station) for m in (state.history.equipment_moves or [])}
-    hist_tr = {(t.assembly, t.transporter, t.start_s) for t in (state.history.transports or [])}
+    begun_moves = state.history.equipment_moves if state.history is not None else []
+    begun_transports = state.history.transports if state.history is not None else []
+    hist_moves = {(m.equipment, m.station) for m in begun_moves}
+    hist_tr = {(t.assembly, t.transporter, t.start_s) for t in begun_transports}
     for o in out.operations:
         if o.id not in state.operations:
             o.start_s += charge_s

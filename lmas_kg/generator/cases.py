@@ -36,7 +36,8 @@ _C_HIGH: Products = (("PUMP_TYPE_C_1", 1), ("PUMP_TYPE_C_2", 2), ("PUMP_TYPE_C_3
 _MIX_LOW: Products = (("PUMP_TYPE_A_3", 1), ("PUMP_TYPE_B_2", 1), ("PUMP_TYPE_C_1", 1))
 _MIX_HIGH: Products = (("PUMP_TYPE_A_3", 2), ("PUMP_TYPE_B_2", 3), ("PUMP_TYPE_C_1", 1))
 
-_ROWS = (
+_Row = tuple[Products, Products, int, int, tuple[tuple[int, int, int], ...]]
+_ROWS: tuple[_Row, ...] = (
     # (products low, products high, operations low, operations high, three tuples)
     (_A1_LOW, _A1_HIGH, 32, 64, ((16, 6, 4), (16, 12, 6), (8, 12, 8))),
     (_C_LOW, _C_HIGH, 45, 75, ((8, 11, 4), (16, 41, 6), (32, 41, 8))),
@@ -49,8 +50,9 @@ def _build() -> dict[str, BenchmarkCase]:
     for prefix, which in (("l", 0), ("h", 1)):
         n = 0
         for row in _ROWS:
-            products, ops = row[which], row[2 + which]
-            for tup in row[4]:
+            low, high, ops_low, ops_high, tuples = row
+            products, ops = (low, ops_low) if which == 0 else (high, ops_high)
+            for tup in tuples:
                 n += 1
                 out[f"{prefix}{n}"] = BenchmarkCase(f"{prefix}{n}", products, tup, ops)
     return out

@@ -310,7 +310,7 @@ def generate(params: GeneratorParams, seed: int, name: str = "case") -> Case:
             if params.parts == "per-operation" and op.base_time_s > 0:
                 part_id = f"PART_{op.operation_type}"
                 mass = round(1.0 + 49.0 * parts_rng.random(), 1)
-                dims = tuple(round(0.1 + 0.9 * parts_rng.random(), 2) for _ in range(3))
+                dims = (_dimension(parts_rng), _dimension(parts_rng), _dimension(parts_rng))
                 part_types.append(PartType(part_id, f"part of {op.operation_type}", mass, dims))
                 parts = (part_id,)
             specs.append(OperationSpec(op.operation_type, op.base_time_s, parts))
@@ -346,3 +346,8 @@ def generate(params: GeneratorParams, seed: int, name: str = "case") -> Case:
         orders=orders,
         name=name,
     )
+
+
+def _dimension(rng: random.Random) -> float:
+    """One side of a part's box, 0.1 to 1.0 m."""
+    return round(0.1 + 0.9 * rng.random(), 2)

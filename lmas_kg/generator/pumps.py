@@ -1,8 +1,7 @@
 """The pump catalogue: the nine pump types of the thesis (section 7.2.1, appendices A-C).
 
-The data ships inside the package (`lmas_kg/data/pumps.json`, a copy of
-`../shared/data/pumps.json`): operation types with their base times, and the precedence
-edges of each type.
+The data ships inside the package (`lmas_kg/data/pumps.json`, the thesis's pump families):
+operation types with their base times, and the precedence edges of each type.
 """
 
 from __future__ import annotations

@@ -11,43 +11,39 @@ from __future__ import annotations
 from lmas_kg.holons.bus import PlannedTimeReached
 from lmas_kg.holons.context import (
     HolonSystem,
+    LocalMove,
+    LocalOperation,
     LocalSchedules,
-    PlannedMove,
-    PlannedOp,
-    PlannedStation,
-    PlannedTransport,
+    LocalStation,
+    LocalTransport,
 )
-from lmas_kg.holons.sparql import iri, value
+from lmas_kg.holons.sparql import bound, iri, number
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge.namespaces import HOL
-
-
-def _f(row, name: str) -> float:
-    return float(row[name].value)
 
 
 def read_local_schedules(system: HolonSystem) -> LocalSchedules:
     local = LocalSchedules()
     for r in system.select("equipment_holons"):
-        local.unit_holon[value(r["unit"])] = value(r["unitHolon"])
+        local.unit_holon[bound(r, "unit")] = bound(r, "unitHolon")
     for r in system.select("local_stations"):
-        st = value(r["station"])
+        st = bound(r, "station")
         if st not in local.stations:
-            local.stations[st] = PlannedStation(
-                st, value(r["id"]), value(r["holon"]), value(r["cell"]),
-                _f(r, "setupStart"), _f(r, "ready"), _f(r, "dissolve"),
+            local.stations[st] = LocalStation(
+                st, bound(r, "id"), bound(r, "holon"), bound(r, "cell"),
+                number(r, "setupStart"), number(r, "ready"), number(r, "dissolve"),
             )  # fmt: skip
-            local.station_of_holon[value(r["holon"])] = st
+            local.station_of_holon[bound(r, "holon")] = st
         if r["unit"] is None:
             continue
-        local.stations[st].members.append(value(r["unit"]))
-        local.stations[st].member_holons.append(value(r["unitHolon"]))
-        local.unit_holon[value(r["unit"])] = value(r["unitHolon"])
+        local.stations[st].members.append(bound(r, "unit"))
+        local.stations[st].member_holons.append(bound(r, "unitHolon"))
+        local.unit_holon[bound(r, "unit")] = bound(r, "unitHolon")
     for r in system.select("local_operations"):
-        op = PlannedOp(
-            value(r["op"]), value(r["id"]), value(r["station"]), value(r["stationHolon"]),
-            value(r["cell"]), value(r["assembly"]), value(r["sub"]), value(r["subHolon"]),
-            value(r["order"]), value(r["orderHolon"]), _f(r, "start"), _f(r, "end"),
+        op = LocalOperation(
+            bound(r, "op"), bound(r, "id"), bound(r, "station"), bound(r, "stationHolon"),
+            bound(r, "cell"), bound(r, "assembly"), bound(r, "sub"), bound(r, "subHolon"),
+            bound(r, "order"), bound(r, "orderHolon"), number(r, "start"), number(r, "end"),
         )  # fmt: skip
         local.ops[op.iri] = op
         local.stations[op.station].ops.append(op.iri)
@@ -59,19 +55,19 @@ def read_local_schedules(system: HolonSystem) -> LocalSchedules:
         local.sub_of_holon[op.sub_holon] = op.sub
         local.assembly_of_sub[op.sub] = op.assembly
     for r in system.select("local_moves"):
-        m = PlannedMove(
-            value(r["move"]), value(r["unit"]), value(r["unitHolon"]), value(r["station"]),
-            value(r["from"]), value(r["to"]), _f(r, "start"), _f(r, "end"),
+        m = LocalMove(
+            bound(r, "move"), bound(r, "unit"), bound(r, "unitHolon"), bound(r, "station"),
+            bound(r, "from"), bound(r, "to"), number(r, "start"), number(r, "end"),
         )  # fmt: skip
         local.moves[m.iri] = m
         local.unit_moves.setdefault(m.unit, []).append(m.iri)
         local.stations[m.station].moves.append(m.iri)
         local.unit_holon[m.unit] = m.unit_holon
     for r in system.select("local_transports"):
-        t = PlannedTransport(
-            value(r["transport"]), value(r["unit"]), value(r["unitHolon"]), value(r["sub"]),
-            value(r["subHolon"]), value(r["assembly"]), value(r["from"]), value(r["to"]),
-            _f(r, "start"), _f(r, "end"),
+        t = LocalTransport(
+            bound(r, "transport"), bound(r, "unit"), bound(r, "unitHolon"), bound(r, "sub"),
+            bound(r, "subHolon"), bound(r, "assembly"), bound(r, "from"), bound(r, "to"),
+            number(r, "start"), number(r, "end"),
         )  # fmt: skip
         local.transports[t.iri] = t
         local.unit_transports.setdefault(t.unit, []).append(t.iri)
@@ -100,7 +96,7 @@ def configure(system: HolonSystem) -> None:
         rows = system.select("holons_in_state", **{"class": iri(HOL + cls), "state": init})
         for row in rows:
             for to, cause in steps:
-                system.fire(value(row["holon"]), kind, to, f"broker: {cause}")
+                system.fire(bound(row, "holon"), kind, to, f"broker: {cause}")
     clock, publish = system.clock, system.bus.publish
     for op in local.ops.values():
         clock.at(op.start, publish, PlannedTimeReached("operation", op.iri))

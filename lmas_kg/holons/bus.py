@@ -72,12 +72,11 @@ class EmptyTravelDone(Event):
 
 class MessageBus:
     def __init__(self) -> None:
-        self._handlers: dict[type, list[Handler]] = defaultdict(list)
-        self._queue: deque[Any] = deque()
+        self._handlers: dict[type[Event], list[Handler]] = defaultdict(list)
+        self._queue: deque[Event] = deque()
         self._busy = False
-        self.handled = 0
 
-    def subscribe(self, event_type: type, handler: Handler, *, first: bool = False) -> None:
+    def subscribe(self, event_type: type[Event], handler: Handler, *, first: bool = False) -> None:
         """Handle `event_type` with `handler`, after those subscribed before (`first`: before
         them, e.g. to hold a station before the rules react to its operation's end)."""
         if first:
@@ -85,7 +84,7 @@ class MessageBus:
         else:
             self._handlers[event_type].append(handler)
 
-    def publish(self, event: Any) -> None:
+    def publish(self, event: Event) -> None:
         self._queue.append(event)
         if self._busy:
             return
@@ -93,7 +92,6 @@ class MessageBus:
         try:
             while self._queue:
                 current = self._queue.popleft()
-                self.handled += 1
                 for handler in self._handlers.get(type(current), ()):
                     handler(current)
         finally:

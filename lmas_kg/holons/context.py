@@ -1,41 +1,65 @@
 """What every rule module shares: the store, the bus, the clock, the physical world, the
-transition writer and the local schedules the broker handed out."""
+transition writer and the local schedules the broker handed out.
+
+The local schedules are each holon's part of the plan in the graph's terms (IRIs of the
+activity, its station, its holons): `LocalOperation`, `LocalStation`, `LocalMove`,
+`LocalTransport`, unlike the schedule JSON's `lmas_kg.planning.schedule` entries (ids).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from lmas_kg.holons.bus import MessageBus
+from lmas_kg.holons.bus import Event, MessageBus
 from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import Effect, TransitionWriter
 from lmas_kg.knowledge.store import KnowledgeStore, Row
 
 
+class PendingCall(Protocol):
+    """A call the clock will make (lmas_kg.simulation.clock.Timer)."""
+
+    @property
+    def fn(self) -> Callable[..., Any]: ...
+    @property
+    def args(self) -> tuple[Any, ...]: ...
+
+
 class Clock(Protocol):
-    """The time the holons live in (lmas_kg.simulation.clock.Clock): the current time and
-    a call at a later one."""
+    """The time the holons live in (lmas_kg.simulation.clock.Clock): the current time, a
+    call at a later one, and cancelling pending calls."""
 
     now: float
 
     def at(self, t: float, fn: Callable[..., Any], *args: Any) -> Any: ...
+    def cancel_where(self, matches: Callable[[PendingCall], bool]) -> int: ...
 
 
 class PhysicalWorld(Protocol):
     """The physical side the holons command (lmas_kg.simulation.physics.World)."""
 
+    @property
+    def where(self) -> Mapping[str, str]: ...  # unit or sub-assembly IRI -> cell IRI
+    @property
+    def running(self) -> Mapping[str, object]: ...  # operations being processed
+    @property
+    def held(self) -> Mapping[str, float]: ...  # paused operations -> processing time left
+
     def process(self, op: str) -> None: ...
     def setup(self, station: str) -> None: ...
+    def dissolve(self, station: str) -> None: ...
     def move(self, move: str) -> None: ...
+    def arrived(self, move: str) -> None: ...
     def transport(self, transport: str) -> None: ...
-    def travel_empty(self, unit: str, from_cell: str, to_cell: str) -> None: ...
+    def travel_empty(self, unit: str, from_cell: str | None, to_cell: str) -> None: ...
     def hold(self, op: str) -> bool: ...
     def release(self, op: str) -> bool: ...
 
 
 @dataclass
-class PlannedOp:
+class LocalOperation:
     iri: str
     id: str
     station: str
@@ -51,7 +75,7 @@ class PlannedOp:
 
 
 @dataclass
-class PlannedStation:
+class LocalStation:
     iri: str
     id: str
     holon: str
@@ -66,7 +90,7 @@ class PlannedStation:
 
 
 @dataclass
-class PlannedMove:
+class LocalMove:
     iri: str
     unit: str
     unit_holon: str
@@ -78,7 +102,7 @@ class PlannedMove:
 
 
 @dataclass
-class PlannedTransport:
+class LocalTransport:
     iri: str
     unit: str
     unit_holon: str
@@ -95,10 +119,10 @@ class PlannedTransport:
 class LocalSchedules:
     """The broker's distribution of the plan: each holon's own part of it (figure 39)."""
 
-    ops: dict[str, PlannedOp] = field(default_factory=dict)
-    stations: dict[str, PlannedStation] = field(default_factory=dict)
-    moves: dict[str, PlannedMove] = field(default_factory=dict)
-    transports: dict[str, PlannedTransport] = field(default_factory=dict)
+    ops: dict[str, LocalOperation] = field(default_factory=dict)
+    stations: dict[str, LocalStation] = field(default_factory=dict)
+    moves: dict[str, LocalMove] = field(default_factory=dict)
+    transports: dict[str, LocalTransport] = field(default_factory=dict)
     assembly_ops: dict[str, list[str]] = field(default_factory=dict)
     order_assemblies: dict[str, list[str]] = field(default_factory=dict)
     unit_moves: dict[str, list[str]] = field(default_factory=dict)
@@ -156,5 +180,5 @@ class HolonSystem:
     ) -> str:
         return self.writer.fire(holon, kind, to, cause, expected=expected, effects=effects)
 
-    def subscribe(self, event_type: type, handler: Any) -> None:
+    def subscribe(self, event_type: type[Event], handler: Callable[[Any], None]) -> None:
         self.bus.subscribe(event_type, handler)

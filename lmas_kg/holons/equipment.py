@@ -20,11 +20,12 @@ from lmas_kg.holons.bus import (
     StateChanged,
 )
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import dbl, iri
+from lmas_kg.holons.sparql import bound, dbl, iri, render
 from lmas_kg.holons.transitions import state_iri
 
 EPS = 1e-9
 EQUIPMENT_IDLE = state_iri("equipment", "IDLE")
+EQUIPMENT_SETUP = state_iri("equipment", "SETUP")
 STATION_IN_SETUP = state_iri("station", "IN_SETUP")
 STATION_RESOLVED = state_iri("station", "RESOLVED")
 
@@ -98,6 +99,14 @@ def next_transport(system: HolonSystem, unit: str) -> str | None:
     return None
 
 
+def leave_setup(system: HolonSystem, station: str, cause: str) -> None:
+    """Every unit of `station` still in SETUP goes IDLE: the station is formed anew or
+    dissolved before its setup ends."""
+    for r in system.store.select(render("station_members", station=iri(station))):
+        if bound(r, "state") == EQUIPMENT_SETUP:
+            system.fire(bound(r, "holon"), "equipment", "IDLE", cause)
+
+
 def position_transporter(system: HolonSystem, unit: str) -> None:
     """A free transporter drives empty to the pick-up cell of its next transport."""
     t = next_transport(system, unit)
@@ -146,9 +155,9 @@ def register(system: HolonSystem) -> None:
                 try_move(system, move)
         elif e.kind == "station" and e.to_state == STATION_RESOLVED:
             st = local.station_of_holon.get(e.holon)  # None: a station the plan dropped
-            cell = local.stations[st].cell if st is not None else None
-            for move in system.waiting_arrivals.pop(cell, []):
-                try_arrive(system, move)
+            if st is not None:
+                for move in system.waiting_arrivals.pop(local.stations[st].cell, []):
+                    try_arrive(system, move)
         elif e.kind == "equipment" and e.to_state == EQUIPMENT_IDLE:
             unit = local.holon_unit.get(e.holon)
             if unit is None:

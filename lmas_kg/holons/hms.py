@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import render, value
+from lmas_kg.holons.sparql import bound, render, value
 from lmas_kg.holons.transitions import state_iri, state_name
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -28,13 +28,13 @@ def snapshot(store: KnowledgeStore) -> dict[str, HolonView]:
     """Every holon of the execution graph by IRI, read with one SPARQL query."""
     out: dict[str, HolonView] = {}
     for r in store.select(render("snapshot")):
-        holon = value(r["holon"])
+        holon = bound(r, "holon")
         state = value(r.get("state"))
         since = value(r.get("since"))
         out[holon] = HolonView(
             holon=holon,
-            kind=value(r["class"]).rsplit("#", 1)[-1],
-            id=value(r["id"]),
+            kind=bound(r, "class").rsplit("#", 1)[-1],
+            id=bound(r, "id"),
             controls=value(r.get("controls")),
             state=None if state is None else state_name(state),
             location=value(r.get("location")),

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from lmas_kg.holons import part
 from lmas_kg.holons.bus import PlannedTimeReached, ProcessingDone, StateChanged
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import dbl, iri, iris, value
+from lmas_kg.holons.sparql import bound, dbl, iri, iris
 from lmas_kg.holons.transitions import state_iri
 
 EPS = 1e-9
@@ -21,7 +21,6 @@ STATION_IDLE = state_iri("station", "IDLE")
 SUB_IDLE = state_iri("sub-assembly", "IDLE")
 ORDER_PLANNED = state_iri("order", "PLANNED")
 ORDER_IN_PROCESS = state_iri("order", "IN_PROCESS")
-ORDER_PAUSED = state_iri("order", "PAUSED")
 
 
 def next_unstarted(system: HolonSystem, ops: Iterable[str]) -> list[str]:
@@ -42,7 +41,7 @@ def try_start(system: HolonSystem, candidates: Iterable[str]) -> None:
         return
     rows = system.select("order_ready_operations", candidates=iris(todo), now=dbl(system.now + EPS))
     for row in rows:
-        start_operation(system, value(row["op"]))
+        start_operation(system, bound(row, "op"))
 
 
 def start_operation(system: HolonSystem, op_iri: str) -> None:
@@ -62,7 +61,7 @@ def start_operation(system: HolonSystem, op_iri: str) -> None:
         ],
     )
     rows = system.select("operation_participants", op=iri(op_iri))
-    participants = [(value(r["holon"]), value(r["role"])) for r in rows]
+    participants = [(bound(r, "holon"), bound(r, "role")) for r in rows]
     system.participants[op_iri] = participants
     for holon, role in participants:
         if role == "unit":
@@ -92,11 +91,6 @@ def finish_operation(system: HolonSystem, op_iri: str) -> None:
     if system.ask("order_done", order=iri(op.order)):
         system.fire(op.order_holon, "order", "DONE", f"all operations done ({op.id} last)")
     try_start(system, next_unstarted(system, system.local.assembly_ops[op.assembly]))
-
-
-def order_operations(system: HolonSystem, order: str) -> list[str]:
-    local = system.local
-    return [o for a in local.order_assemblies.get(order, []) for o in local.assembly_ops[a]]
 
 
 def register(system: HolonSystem) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from lmas_kg.holons.bus import SimulationStarted
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import iri, value
+from lmas_kg.holons.sparql import bound, iri
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge.namespaces import HOL
 
@@ -25,6 +25,6 @@ def register(system: HolonSystem) -> None:
             **{"class": iri(HOL + "PartHolon"), "state": iri(state_iri("part", "IDLE"))},
         )
         for row in rows:
-            system.fire(value(row["holon"]), "part", "PLANNED", "in place", expected="IDLE")
+            system.fire(bound(row, "holon"), "part", "PLANNED", "in place", expected="IDLE")
 
     system.subscribe(SimulationStarted, in_place)

@@ -1,9 +1,10 @@
-"""Running the parameterised SPARQL files of `queries/holons/`.
+"""Running the parameterised SPARQL files of `queries/`.
 
-A query names its parameters as `$name` variables; `render` substitutes each given one
+A query names its parameters as `$name` variables; `render_query` substitutes each given one
 by an RDF term (a SPARQL `$x` left unbound stays a variable, so every file is valid SPARQL
-on its own). Terms are written with `iri`, `dbl`, `text`, `integer`, and lists of IRIs
-(for `VALUES`) with `iris`.
+on its own); `render` is its short form for the holons' own `queries/holons/`. Terms are
+written with `iri`, `dbl`, `text`, `integer`, and lists of IRIs (for `VALUES`) with `iris`;
+answers are read with `value` (a binding that may be missing), `bound` and `number`.
 """
 
 from __future__ import annotations
@@ -12,15 +13,12 @@ import json
 import re
 from collections.abc import Iterable
 
-from lmas_kg.knowledge import namespaces as ns
+import pyoxigraph as ox
+
 from lmas_kg.knowledge.resources import query
+from lmas_kg.knowledge.store import Row
 
 _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
-
-EXEC = f"<{ns.EXECUTION_GRAPH}>"
-PLAN = f"<{ns.PLAN_GRAPH}>"
-ONTO = f"<{ns.ONTOLOGY_GRAPH}>"
-KNOW = f"<{ns.KNOWLEDGE_GRAPH}>"
 
 
 def iri(value: str) -> str:
@@ -43,11 +41,36 @@ def text(value: str) -> str:
     return json.dumps(value, ensure_ascii=False)
 
 
-def render(name: str, **params: str) -> str:
-    """The text of `queries/holons/<name>.rq` with its `$parameters` bound."""
-    body = query(f"holons/{name}.rq")
+def render_query(path: str, **params: str) -> str:
+    """The text of `queries/<path>.rq` (e.g. `disruption/supersede`) with its `$parameters`
+    bound."""
+    body = query(f"{path}.rq")
     return _PARAM.sub(lambda m: params.get(m.group(1), m.group(0)), body)
 
 
-def value(term: object) -> str | None:
-    return None if term is None else term.value  # type: ignore[attr-defined]
+def render(name: str, **params: str) -> str:
+    """The text of `queries/holons/<name>.rq` with its `$parameters` bound."""
+    return render_query(f"holons/{name}", **params)
+
+
+def value(term: ox.NamedNode | ox.BlankNode | ox.Literal | None) -> str | None:
+    """The lexical value of a binding, None if it is unbound (an OPTIONAL one)."""
+    return None if term is None else term.value
+
+
+def bound(row: Row, name: str) -> str:
+    """The value of `?name`, which the query always binds."""
+    term = row[name]
+    if term is None:
+        raise LookupError(f"?{name} is unbound in {row}")
+    return term.value
+
+
+def number(row: Row, name: str) -> float:
+    """The value of `?name`, always bound, as a number."""
+    return float(bound(row, name))
+
+
+def local_id(instance: str) -> str:
+    """The identifier an instance IRI ends with (`.../id/equipment/rt1_1` -> `rt1_1`)."""
+    return instance.rsplit("/", 1)[-1]

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
+import pyoxigraph as ox
+
 from lmas_kg.holons.bus import MessageBus, StateChanged
-from lmas_kg.holons.sparql import dbl, integer, iri, render, text
+from lmas_kg.holons.sparql import bound, dbl, integer, iri, render, text
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
 
@@ -53,13 +55,10 @@ class TransitionWriter:
         self.current: dict[str, str] = {}  # holon -> state, as this writer last wrote it
 
     def _applied_from(self, event: str) -> list[str]:
-        """The from-state of `event` if it was written: one triple-pattern lookup (the same
-        question as `transition_applied_from.rq`, without parsing a query per transition)."""
-        return [o.value for o in self.store.objects(event, _FROM_STATE, ns.EXECUTION_GRAPH)]
-
-    def reset(self) -> None:
-        self.count = 0
-        self.current.clear()
+        """The from-state of `event` if it was written: one triple-pattern lookup
+        (`$event hol:fromState ?from` in the execution graph), not a query per transition."""
+        objects = self.store.objects(event, _FROM_STATE, ns.EXECUTION_GRAPH)
+        return [o.value for o in objects if isinstance(o, ox.NamedNode)]
 
     def fire(
         self,
@@ -92,7 +91,7 @@ class TransitionWriter:
         rows = self._applied_from(event)
         if not rows:
             current = self.store.select(render("holon_state", holon=iri(holon)))
-            have = current[0]["state"].value if current else "no state"
+            have = bound(current[0], "state") if current else "no state"
             raise IllegalTransition(
                 f"{holon}: {have} -> {state_iri(kind, to)} is not allowed"
                 + (f" (expected {expected})" if expected else "")

@@ -1,4 +1,4 @@
-"""The seven input files of a case as plain, typed domain objects (../shared/spec/inputs.md).
+"""The seven input files of a case as plain, typed domain objects (docs/inputs.md).
 
 This module only converts between already shape-checked JSON and these objects;
 checking the JSON shape is `knowledge.json_shape`'s job, and the RDF mapping is
@@ -9,6 +9,7 @@ and written back unchanged.
 from __future__ import annotations
 
 import json
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from typing import Any
 Cell = tuple[int, int]
 Json = dict[str, Any]
 
+ORDERS_FILE = "customer_order.json"
 FILES = (
     "shop_floor.json",
     "part_type.json",
@@ -29,8 +31,14 @@ FILES = (
 EQUIPMENT_KINDS = ("agv", "robot", "fixture", "tool", "metrology", "transporter")
 
 
-def _extra(obj: Json, known: set[str]) -> Json:
+def _extra(obj: Json, known: AbstractSet[str]) -> Json:
     return {k: v for k, v in obj.items() if k not in known}
+
+
+def _box(dims: Any) -> tuple[float, float, float]:
+    """Length, width and height in metres (the JSON shape checked there are three)."""
+    length, width, height = (float(d) for d in dims)
+    return length, width, height
 
 
 def _cell(value: Any) -> Cell:
@@ -107,7 +115,7 @@ class PartType:
             id=obj["id"],
             name=obj.get("name"),
             mass_kg=None if obj.get("mass_kg") is None else float(obj["mass_kg"]),
-            dimensions_m=None if dims is None else tuple(float(d) for d in dims),
+            dimensions_m=None if dims is None else _box(dims),
             extra=_extra(obj, cls.KEYS),
         )
 
@@ -168,7 +176,7 @@ class AssemblyType:
             precedence=tuple((a, b) for a, b in obj.get("precedence", ())),
             family=obj.get("family"),
             mass_kg=None if obj.get("mass_kg") is None else float(obj["mass_kg"]),
-            dimensions_m=None if dims is None else tuple(float(d) for d in dims),
+            dimensions_m=None if dims is None else _box(dims),
             extra=_extra(obj, cls.KEYS),
         )
 

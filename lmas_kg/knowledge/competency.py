@@ -4,8 +4,9 @@ reference ontologies the thesis evaluated (its table 8), from live SPARQL querie
 Each question has one SELECT query per ontology under `queries/competency/<ontology>/`,
 adapted to that ontology's terminology as the thesis did; a query's rows are the example
 terms of a "yes", no rows is a "no". MASON and MSDL are checked against the published table 8;
-BaSyS and MaRCO have no public OWL file, so their columns stand as published; SAREF4INMA and
-IOF Core are modern peers the thesis did not have. The reference ontologies are read from a
+BaSyS and MaRCO have no public OWL file, so their columns stand as published, and so do MASON's
+and MSDL's when their files are not found; SAREF4INMA and IOF Core are modern peers the thesis
+did not have. The reference ontologies are read from a
 folder (`--reference-dir`, the environment variable `LMAS_REFERENCE_ONTOLOGIES`, or
 `../shared/data/ontologies` beside the source checkout), never copied into the project.
 
@@ -15,7 +16,6 @@ The ABox queries under `queries/abox/` ask the same questions of a loaded case
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import textwrap
@@ -26,9 +26,12 @@ from pathlib import Path
 import pyoxigraph as ox
 
 from lmas_kg.knowledge.resources import ontology_file, query
+from lmas_kg.knowledge.store import ONTOLOGY_FILES, KnowledgeStore
+from lmas_kg.knowledge.store import Row as StoreRow
 
 REFERENCE_DIR_ENV = "LMAS_REFERENCE_ONTOLOGIES"
-DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parent.parent.parent / "shared/data/ontologies"
+# A source checkout beside the workplace's shared folder: <root>/../shared/data/ontologies.
+DEFAULT_REFERENCE_DIR = Path(__file__).resolve().parents[3] / "shared/data/ontologies"
 
 
 @dataclass(frozen=True)
@@ -206,8 +209,6 @@ def load_ontology(paths: Iterable[Path | str]) -> ox.Store:
 
 
 def holontology_files() -> list[Path]:
-    from lmas_kg.knowledge.store import ONTOLOGY_FILES
-
     return [ontology_file(name) for name in ONTOLOGY_FILES]
 
 
@@ -226,7 +227,10 @@ def ask(store: ox.Store, folder: str, question: Question) -> Answer:
     """Run one question's query for one ontology (`queries/competency/<folder>/`)."""
     text = query(f"competency/{folder}/{question.name}.rq")
     labels: dict[str, list[ox.Literal]] = {}
-    for solution in store.query(text):
+    solutions = store.query(text)
+    if not isinstance(solutions, ox.QuerySolutions):
+        raise CompetencyError(f"queries/competency/{folder}/{question.name}.rq is not a SELECT")
+    for solution in solutions:
         term = solution["term"]
         if isinstance(term, ox.NamedNode):
             found = labels.setdefault(term.value, [])
@@ -254,6 +258,15 @@ def _published(key: str) -> dict[str, Answer]:
     return {q: Answer("published", terms) for q, terms in THESIS_TABLE_8[key].items()}
 
 
+def _without_files(key: str, absent: Sequence[Path]) -> dict[str, Answer]:
+    """A column whose files are not found: the thesis's published answers where it has them
+    (MASON, MSDL), else `missing`."""
+    if key in THESIS_TABLE_8:
+        return _published(key)
+    note = f"not found: {', '.join(str(p) for p in absent)}"
+    return {q.key: Answer("missing", detail=note) for q in QUESTIONS}
+
+
 def competency_table(
     ontologies_dir: Path | str | None = None, *, holontology: Path | str | None = None
 ) -> list[Row]:
@@ -275,8 +288,7 @@ def competency_table(
             paths = [ref / f for f in column.files]
             absent = [p for p in paths if not p.is_file()]
             if absent:
-                note = f"not found: {', '.join(str(p) for p in absent)}"
-                columns[column.key] = {q.key: Answer("missing", detail=note) for q in QUESTIONS}
+                columns[column.key] = _without_files(column.key, absent)
                 continue
         try:
             columns[column.key] = ask_all(load_ontology(paths), column.key)
@@ -310,13 +322,13 @@ def format_table(rows: Sequence[Row], *, titles: Mapping[str, str] | None = None
     A column whose ontology files were not found at all is left out.
     """
     titles = {c.key: c.title for c in COLUMNS} | dict(titles or {})
-    marks = {c.key: "*" for c in COLUMNS if c.published}
     keys = [k for k in COLUMN_KEYS if any(r.answers[k].status != "missing" for r in rows)]
+    marks = {k: "*" for k in keys if all(r.answers[k].status == "published" for r in rows)}
     heads = {k: titles[k] + marks.get(k, "") for k in keys}
     widths = {}
     for k in keys:
-        cells = [r.answers[k].cell() for r in rows]
-        longest_word = max((len(w) for c in cells for w in c.split()), default=1)
+        texts = [r.answers[k].cell() for r in rows]
+        longest_word = max((len(w) for c in texts for w in c.split()), default=1)
         widths[k] = max(len(heads[k]), min(30, max(longest_word + 5, 12)))
     first = max(len("Query"), *(len(f"({r.question.key})") for r in rows))
 
@@ -331,7 +343,8 @@ def format_table(rows: Sequence[Row], *, titles: Mapping[str, str] | None = None
         ]
 
     col_widths = [first, *(widths[k] for k in keys)]
-    out = line([["Query"], *([heads[k]] for k in keys)], col_widths)
+    header: list[list[str]] = [["Query"], *([heads[k]] for k in keys)]
+    out = line(header, col_widths)
     out.append("-+-".join("-" * w for w in col_widths))
     for r in rows:
         cells = [[f"({r.question.key})"]]
@@ -339,6 +352,11 @@ def format_table(rows: Sequence[Row], *, titles: Mapping[str, str] | None = None
         out.extend(line(cells, col_widths))
         out.append("-+-".join("-" * w for w in col_widths))
     return "\n".join(out)
+
+
+def _published_for_lack_of_files(rows: Sequence[Row]) -> bool:
+    live_columns = {c.key for c in COLUMNS if c.files}
+    return any(r.answers[k].status == "published" for r in rows for k in live_columns)
 
 
 def format_report(
@@ -357,7 +375,10 @@ def format_report(
             subsequent_indent="      ",
         )
     parts += ["", format_table(rows, titles=titles), ""]
-    parts.append("* as published in thesis table 8: no public OWL file to query.")
+    parts.append(
+        "* as published in thesis table 8: no public OWL file to query"
+        + (", or its file was not found." if _published_for_lack_of_files(rows) else ".")
+    )
     parts.append("SAREF4INMA and IOF Core (with BFO 2020) were not in the thesis: modern peers.")
     problems = {
         (k, a.status, a.detail)
@@ -367,8 +388,9 @@ def format_report(
     }
     if any(status == "missing" for _, status, _ in problems) and not ref.is_dir():
         parts += textwrap.wrap(
-            f"The reference ontologies folder {ref} is missing: only Holontology and the "
-            f"published columns are shown (give --reference-dir DIR or set {REFERENCE_DIR_ENV}).",
+            f"The reference ontologies folder {ref} is missing: MASON and MSDL are shown as "
+            "published, SAREF4INMA and IOF Core are left out (give --reference-dir DIR or set "
+            f"{REFERENCE_DIR_ENV} to query them live).",
             96,
             break_long_words=False,
             break_on_hyphens=False,
@@ -383,10 +405,10 @@ def format_report(
             f"MASON and MSDL agree with thesis table 8 in {same} of {len(agreement)} "
             "yes/no answers."
         )
-        for key, q, live, thesis in agreement:
+        for key, question_key, live, thesis in agreement:
             if live != thesis:
                 parts.append(
-                    f"  differs: {key.upper()} ({q}) live {'yes' if live else 'no'}, "
+                    f"  differs: {key.upper()} ({question_key}) live {'yes' if live else 'no'}, "
                     f"thesis {'yes' if thesis else 'no'}"
                 )
     return "\n".join(parts)
@@ -403,56 +425,8 @@ ABOX_QUERIES: Mapping[str, str] = {
 }
 
 
-def abox_answers(store: object, keys: Iterable[str] = ABOX_QUERIES) -> dict[str, list[dict]]:
+def abox_answers(
+    store: KnowledgeStore, keys: Iterable[str] = ABOX_QUERIES
+) -> dict[str, list[StoreRow]]:
     """The ABox questions asked of a `KnowledgeStore` holding a case (and maybe a plan)."""
-    return {k: store.select(query(ABOX_QUERIES[k])) for k in keys}  # type: ignore[attr-defined]
-
-
-# -- command line --------------------------------------------------------------------------
-
-
-def add_competency_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "competency",
-        help="ask the competency questions of thesis 6.1.1; print table 8 side by side",
-        description=(
-            "Ask the competency questions (a)-(e) of thesis section 6.1.1 of Holontology and "
-            "the reference ontologies, and print thesis table 8 reproduced with Holontology's "
-            "column, from live SPARQL queries."
-        ),
-    )
-    p.add_argument(
-        "--ontology",
-        metavar="FILE",
-        default=None,
-        help="evaluate this ontology file (RDF/XML or Turtle, e.g. an exported OWL) "
-        "in the Holontology column instead of the shipped sources",
-    )
-    p.add_argument(
-        "--reference-dir",
-        metavar="DIR",
-        default=None,
-        help=f"folder of the reference ontologies (default: ${REFERENCE_DIR_ENV} or "
-        f"{DEFAULT_REFERENCE_DIR})",
-    )
-    p.set_defaults(handler=run_competency)
-    return p
-
-
-def run_competency(args: argparse.Namespace) -> int:
-    ref = reference_dir(getattr(args, "reference_dir", None))
-    ontology = getattr(args, "ontology", None)
-    titles = {}
-    if ontology:
-        path = Path(ontology)
-        if not path.is_file():
-            print(f"lmas competency: {path}: no such file")
-            return 1
-        titles[HOLONTOLOGY] = f"Holontology ({path.name})"
-    rows = competency_table(ref, holontology=ontology)
-    holontology = [r.answers[HOLONTOLOGY] for r in rows]
-    if holontology[0].status == "error":
-        print(f"lmas competency: {holontology[0].detail}")
-        return 1
-    print(format_report(rows, ref, titles=titles))
-    return 0
+    return {k: store.select(query(ABOX_QUERIES[k])) for k in keys}

@@ -1,4 +1,4 @@
-"""First check of a case: the JSON shape of each of the seven files (../shared/spec/inputs.md).
+"""First check of a case: the JSON shape of each of the seven files (docs/inputs.md).
 
 Required fields, JSON types, the id pattern, ids unique within their file, cells as
 `[row, col]` integers, equipment kinds from the allowed set, finite numbers, non-empty
@@ -118,7 +118,7 @@ class _Checker:
     def identifier(self, obj: dict[str, Any], key: str, path: Path, what: str) -> str | None:
         if not self.field(obj, key, "str", path, what, required=True):
             return None
-        value = obj[key]
+        value = str(obj[key])
         if not ID_PATTERN.match(value):
             self.add(
                 (*path, key),

@@ -17,13 +17,12 @@ import pyoxigraph as ox
 
 from lmas_kg.knowledge import json_shape, mapping
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.case import AssemblyInstance, Case, Orders
+from lmas_kg.knowledge.case import ORDERS_FILE, AssemblyInstance, Case, Orders
 from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import check_case, check_case_dir
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 
-ORDERS_FILE = "customer_order.json"
 _ORDER_POINTER = re.compile(r"^/orders/(\d+)(/.*)?$")
 
 
@@ -44,7 +43,8 @@ def load_case(store: KnowledgeStore, case: Path | str | Mapping[str, Any] | Case
 
 def read_case(store: KnowledgeStore, *, name: str = "case") -> Case:
     """The case the knowledge graph holds (`LookupError` when none is loaded)."""
-    return mapping.read_case(store, name=name)
+    graph = ox.NamedNode(ns.KNOWLEDGE_GRAPH)
+    return mapping.read_graph(lambda text: store.raw_query(text, default_graph=graph), name)
 
 
 def export_case(store: KnowledgeStore, out_dir: Path | str) -> Case:
@@ -132,15 +132,20 @@ def _relative_to_new(v: Violation, n_stored: int, fresh: list[int]) -> Violation
     return dataclasses.replace(v, location=where)
 
 
+def _knowledge_rows(store: KnowledgeStore, name: str) -> ox.QuerySolutions:
+    """The answer of `queries/knowledge/<name>.rq` over the knowledge graph alone."""
+    graph = ox.NamedNode(ns.KNOWLEDGE_GRAPH)
+    solutions = store.raw_query(query(f"knowledge/{name}.rq"), default_graph=graph)
+    if not isinstance(solutions, ox.QuerySolutions):
+        raise TypeError(f"queries/knowledge/{name}.rq is not a SELECT")
+    return solutions
+
+
 def _next_numbers(store: KnowledgeStore) -> tuple[int, int]:
     """The next order position and the next assembly number `n` of `AH-<n>`."""
-    kg = ox.NamedNode(ns.KNOWLEDGE_GRAPH)
-    positions = [
-        int(s["index"].value)
-        for s in store.raw_query(query("knowledge/orders.rq"), default_graph=kg)
-    ]
+    positions = [int(s["index"].value) for s in _knowledge_rows(store, "orders")]
     numbers = []
-    for s in store.raw_query(query("knowledge/assembly_numbers.rq"), default_graph=kg):
+    for s in _knowledge_rows(store, "assembly_numbers"):
         match = re.fullmatch(r"AH-(\d+)", s["id"].value)
         if match:
             numbers.append(int(match.group(1)))

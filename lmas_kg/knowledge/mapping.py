@@ -27,6 +27,7 @@ import pyoxigraph as ox
 
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import (
+    ORDERS_FILE,
     AssemblyInstance,
     AssemblyType,
     Capability,
@@ -82,7 +83,6 @@ SUB_ASSEMBLY = "sub-assembly"
 OPERATION = "operation"
 PART = "part"
 
-ORDERS_FILE = "customer_order.json"
 OPTIMIZATION_ID = "settings"
 
 Location = tuple[str, str]
@@ -531,18 +531,11 @@ def _optimization(b: _Builder, orders: Orders) -> None:
 # -- RDF -> JSON ---------------------------------------------------------------------
 
 
-def read_case(store: Any, *, name: str = "case") -> Case:
-    """The case held in a `KnowledgeStore`'s knowledge graph."""
-    return _read(
-        lambda text: store.raw_query(text, default_graph=ox.NamedNode(ns.KNOWLEDGE_GRAPH)), name
-    )
-
-
 def triples_to_case(triples: Iterable[ox.Triple], *, name: str = "case") -> Case:
     """The case that a set of knowledge-graph triples describes."""
     scratch = ox.Store()
     scratch.extend(ox.Quad(t.subject, t.predicate, t.object, ox.DefaultGraph()) for t in triples)
-    return _read(scratch.query, name)
+    return read_graph(scratch.query, name)
 
 
 def _rows(run: Any, name: str) -> list[dict[str, Any]]:
@@ -585,7 +578,9 @@ def natural_key(text: str) -> tuple[tuple[int, int, str], ...]:
     )
 
 
-def _read(run: Any, name: str) -> Case:
+def read_graph(run: Any, name: str) -> Case:
+    """The case a graph describes, `run` answering its SELECT queries (`LookupError` when
+    it holds none)."""
     sf_rows = _rows(run, "shop_floor")
     if not sf_rows:
         raise LookupError("the knowledge graph holds no shop floor: no case is loaded")

@@ -1,4 +1,5 @@
-"""Where the knowledge files (OWL, SHACL, SPARQL) live, installed or in a source checkout.
+"""Where the knowledge files (OWL, SHACL, SPARQL) and the example cases live, installed or in a
+source checkout.
 
 A wheel carries them under `lmas_kg/_knowledge/`; a source checkout (or an editable
 install) has them at the repository's top level, beside `lmas_kg/`.
@@ -12,7 +13,7 @@ _PACKAGE_DIR = Path(__file__).resolve().parents[1]  # lmas_kg/
 
 @cache
 def knowledge_dir(name: str) -> Path:
-    """The folder `holontology`, `shapes` or `queries`."""
+    """The folder `holontology`, `shapes`, `queries` or `examples`."""
     for candidate in (_PACKAGE_DIR / "_knowledge" / name, _PACKAGE_DIR.parent / name):
         if candidate.is_dir():
             return candidate

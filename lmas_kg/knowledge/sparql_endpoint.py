@@ -1,8 +1,12 @@
-"""The SPARQL 1.1 Protocol over the knowledge store, independent of any web framework.
+"""SPARQL over the knowledge store for the endpoint at /sparql, independent of any web
+framework: a query answered in the format its caller chose (relative IRIs resolved against
+a base IRI, the caller's dataset, a hard timeout, a result cap), an update (refused unless
+enabled and authorised), and the service description.
 
-`parse_request` turns an HTTP request (method, query string, content type, body) into a
-`SparqlRequest`; `SparqlEndpoint.handle` answers it with a `SparqlResponse` (status,
-media type, bytes) or raises `ProtocolError`, which a web layer turns into a problem.
+What cannot be answered is a `SparqlError` that says what went wrong (`BadQuery`,
+`Refused`, `TimedOut`, ...), not which HTTP status that is: the web layer
+(`lmas_api.sparql_protocol`) decides that, and does the protocol itself (the ways to send
+a request, content negotiation, media types).
 
 Locked down by default: queries only. An update is refused unless the endpoint allows
 updates and the caller is authorised; `LOAD` (the server fetching a URL) and `SERVICE`
@@ -13,16 +17,21 @@ each query runs in a child process made with `os.fork()`: the child inherits a
 copy-on-write view of the store as it is at that instant (the parent holds the store's
 write lock during the fork, so no write of ours is half-applied in it), runs the query,
 serialises the result into a pipe and exits. The parent waits on the pipe; when the
-deadline passes it SIGKILLs the child and answers `503 query-timeout`, and nothing of the
-query survives. A fork is a few milliseconds; the child first proves it can read the
-store (a probe query, answered with a ready byte) so a fork that inherited a lock held
-by a store background thread (RocksDB flush/compaction) is detected within a fraction of
-a second and retried with a fresh fork. At most `max_concurrent` queries run at once.
-On a platform without `fork` the query runs in a thread, without the hard timeout.
+deadline passes it SIGKILLs the child and answers `TimedOut`, and nothing of the query
+survives. A fork is a few milliseconds; the child first proves it can read the store (a
+probe query, answered with a ready byte) so a fork that inherited a lock held by a store
+background thread (RocksDB flush/compaction) is detected within a fraction of a second
+and retried with a fresh fork. At most `max_concurrent` queries run at once. On a
+platform without `fork` the query runs in a thread, without the hard timeout.
 
-Results are capped at `max_result_bytes` of serialised output (`422 result-cap`): ask
-with `LIMIT`. Formats: SELECT/ASK as SPARQL JSON, XML, CSV and TSV; CONSTRUCT/DESCRIBE
-as Turtle, N-Triples, JSON-LD and RDF/XML — pyoxigraph's own serialisers.
+Results are capped at `max_result_bytes` of serialised output (`ResultTooLarge`): ask with
+`LIMIT`. Formats are pyoxigraph's own serialisers: SELECT/ASK in a `QueryResultsFormat`
+(JSON, XML, CSV, TSV), CONSTRUCT/DESCRIBE in an `RdfFormat` (Turtle, N-Triples, JSON-LD,
+RDF/XML).
+
+One module though long: the child process runs `_evaluate` and hands its answer or its
+`SparqlError` back through the pipe as they are, so the evaluation, its isolation and the
+errors that cross the pipe are read together.
 """
 
 from __future__ import annotations
@@ -37,66 +46,21 @@ import select
 import signal
 import threading
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
-from urllib.parse import parse_qsl
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import pyoxigraph as ox
 
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
 
-# -- formats --------------------------------------------------------------------------
+if TYPE_CHECKING:
+    from _typeshed import ReadableBuffer
 
-RESULTS_FORMATS: dict[str, ox.QueryResultsFormat] = {
-    "application/sparql-results+json": ox.QueryResultsFormat.JSON,
-    "application/json": ox.QueryResultsFormat.JSON,
-    "application/sparql-results+xml": ox.QueryResultsFormat.XML,
-    "application/xml": ox.QueryResultsFormat.XML,
-    "text/xml": ox.QueryResultsFormat.XML,
-    "text/csv": ox.QueryResultsFormat.CSV,
-    "text/tab-separated-values": ox.QueryResultsFormat.TSV,
-}
-GRAPH_FORMATS: dict[str, ox.RdfFormat] = {
-    "text/turtle": ox.RdfFormat.TURTLE,
-    "application/x-turtle": ox.RdfFormat.TURTLE,
-    "application/turtle": ox.RdfFormat.TURTLE,
-    "text/n3": ox.RdfFormat.TURTLE,
-    "text/rdf+n3": ox.RdfFormat.TURTLE,
-    "application/n-triples": ox.RdfFormat.N_TRIPLES,
-    "text/plain": ox.RdfFormat.N_TRIPLES,
-    "application/ld+json": ox.RdfFormat.JSON_LD,
-    "application/x-json+ld": ox.RdfFormat.JSON_LD,
-    "application/rdf+xml": ox.RdfFormat.RDF_XML,
-    "application/xml": ox.RdfFormat.RDF_XML,
-    "text/xml": ox.RdfFormat.RDF_XML,
-}
-#: `format=` / `output=` parameter values (as SPARQLWrapper and Fuseki use them)
-_RESULTS_NAMES = {
-    "json": "application/sparql-results+json",
-    "xml": "application/sparql-results+xml",
-    "csv": "text/csv",
-    "tsv": "text/tab-separated-values",
-}
-_GRAPH_NAMES = {
-    "turtle": "text/turtle",
-    "ttl": "text/turtle",
-    "n3": "text/turtle",
-    "nt": "application/n-triples",
-    "ntriples": "application/n-triples",
-    "n-triples": "application/n-triples",
-    "json-ld": "application/ld+json",
-    "jsonld": "application/ld+json",
-    "json": "application/ld+json",
-    "xml": "application/rdf+xml",
-    "rdf+xml": "application/rdf+xml",
-    "rdfxml": "application/rdf+xml",
-}
-DEFAULT_RESULTS = "application/sparql-results+json"
-DEFAULT_GRAPH = "text/turtle"
+GRAPH = "graph"  # what a CONSTRUCT or DESCRIBE answers with
+RESULTS = "results"  # what a SELECT or ASK answers with
 
-
-# -- configuration, requests, responses -----------------------------------------------
+# -- configuration, queries, answers ----------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -112,164 +76,105 @@ class EndpointConfig:
     isolation: str = "fork" if hasattr(os, "fork") else "thread"
 
 
-class ProtocolError(Exception):
-    """A request the endpoint does not answer with results; `status` is the HTTP status."""
+@dataclass(frozen=True)
+class Query:
+    """A query and how to answer it: in `graph_format` if it answers with a graph, in
+    `results_format` if with results (None: that answer is not acceptable)."""
 
-    def __init__(self, status: int, rule: str, detail: str, headers: dict[str, str] | None = None):
-        super().__init__(detail)
-        self.status = status
-        self.rule = rule
-        self.detail = detail
-        self.headers = headers or {}
+    text: str
+    graph_format: ox.RdfFormat | None = None
+    results_format: ox.QueryResultsFormat | None = None
+    default_graphs: tuple[str, ...] = ()
+    named_graphs: tuple[str, ...] = ()
+    base_iri: str | None = None  # relative IRIs of the query are resolved against it
 
 
 @dataclass(frozen=True)
-class SparqlRequest:
-    kind: str  # query | update | description
-    text: str = ""
-    default_graphs: tuple[str, ...] = ()
-    named_graphs: tuple[str, ...] = ()
-    accept: str = ""
-    format: str | None = None  # a format= / output= parameter, if any
-
-
-@dataclass
-class SparqlResponse:
-    status: int
-    media_type: str
+class Answer:
+    kind: str  # GRAPH or RESULTS: which of the query's two formats `body` is in
     body: bytes
-    headers: dict[str, str] = field(default_factory=dict)
 
 
-# -- parsing the protocol -------------------------------------------------------------
+# -- what cannot be answered ----------------------------------------------------------------
 
 
-def parse_request(
-    method: str,
-    params: Sequence[tuple[str, str]],
-    content_type: str | None,
-    body: bytes,
-    accept: str | None,
-) -> SparqlRequest:
-    """The SPARQL 1.1 Protocol's three ways to send a query (GET ?query=, POST form,
-    POST application/sparql-query) and two to send an update (POST form with update=,
-    POST application/sparql-update); GET without a query asks for the service description."""
-    method = method.upper()
-    mime = (content_type or "").split(";", 1)[0].strip().lower()
-    fields: list[tuple[str, str]] = list(params)
-    direct: tuple[str, str] | None = None
-    if method == "POST":
-        if mime == "application/x-www-form-urlencoded":
-            try:
-                fields += parse_qsl(body.decode("utf-8"), keep_blank_values=True)
-            except UnicodeDecodeError:
-                raise ProtocolError(400, "sparql-encoding", "The form is not UTF-8.") from None
-        elif mime in ("application/sparql-query", "application/sparql-update"):
-            try:
-                text = body.decode("utf-8")
-            except UnicodeDecodeError:
-                raise ProtocolError(400, "sparql-encoding", "The body is not UTF-8.") from None
-            direct = ("query" if mime.endswith("query") else "update", text)
-        else:
-            raise ProtocolError(
-                415,
-                "sparql-content-type",
-                "POST a query as application/sparql-query, an update as "
-                "application/sparql-update, or either as an application/x-www-form-urlencoded "
-                f"form (got {mime or 'no content type'}).",
-            )
-    elif method not in ("GET", "HEAD"):
-        raise ProtocolError(405, "sparql-method", f"{method} is not a SPARQL protocol method.")
+class SparqlError(Exception):
+    """A query or update the endpoint does not answer; `rule` is a short stable id."""
 
-    def all_of(name: str) -> list[str]:
-        return [v for k, v in fields if k == name]
+    def __init__(self, rule: str, detail: str) -> None:
+        super().__init__(detail)
+        self.rule = rule
+        self.detail = detail
 
-    for name in ("default-graph-uri", "named-graph-uri", "using-graph-uri",
-                 "using-named-graph-uri"):  # fmt: skip
-        for value in all_of(name):
-            try:
-                ox.NamedNode(value)
-            except ValueError as exc:
-                raise ProtocolError(
-                    400, "sparql-graph-iri", f"{name}={value!r} is not an absolute IRI: {exc}."
-                ) from None
-    queries, updates = all_of("query"), all_of("update")
-    if direct is not None:
-        (queries if direct[0] == "query" else updates).append(direct[1])
-    if method in ("GET", "HEAD") and updates:
-        raise ProtocolError(405, "sparql-method", "An update must be sent with POST.")
-    if len(queries) + len(updates) > 1:
-        raise ProtocolError(400, "sparql-one-operation", "Send exactly one query or update.")
-    fmt = next((v for k, v in fields if k in ("format", "output", "results") and v), None)
-    if updates:
-        return SparqlRequest(
-            "update",
-            updates[0],
-            tuple(all_of("using-graph-uri")),
-            tuple(all_of("using-named-graph-uri")),
-            accept or "",
-            fmt,
-        )
-    if queries:
-        return SparqlRequest(
-            "query",
-            queries[0],
-            tuple(all_of("default-graph-uri")),
-            tuple(all_of("named-graph-uri")),
-            accept or "",
-            fmt,
-        )
-    if method in ("GET", "HEAD"):
-        return SparqlRequest("description", accept=accept or "", format=fmt)
-    raise ProtocolError(400, "sparql-missing", "The request has no query and no update.")
+    def to_header(self) -> dict[str, Any]:
+        """The error as the forked worker sends it to the parent."""
+        return {"error": type(self).__name__, "rule": self.rule, "detail": self.detail}
+
+    @classmethod
+    def from_header(cls, header: dict[str, Any]) -> SparqlError:
+        return cls(header["rule"], header["detail"])
 
 
-# -- content negotiation ----------------------------------------------------------------
+class BadQuery(SparqlError):
+    """Not SPARQL, or asking what the endpoint does not support."""
 
 
-def _accepted(accept: str) -> list[str]:
-    """Media ranges of an Accept header, best first (q-value, then specificity, then order)."""
-    ranges = []
-    for i, part in enumerate(accept.split(",")):
-        pieces = [p.strip() for p in part.split(";")]
-        media = pieces[0].lower()
-        if not media:
-            continue
-        q = 1.0
-        for p in pieces[1:]:
-            if p.startswith("q="):
-                try:
-                    q = float(p[2:])
-                except ValueError:
-                    q = 0.0
-        if q > 0:
-            specificity = 0 if media == "*/*" else 1 if media.endswith("/*") else 2
-            ranges.append((-q, -specificity, i, media))
-    return [m for *_, m in sorted(ranges)]
+class Refused(SparqlError):
+    """Disabled on this endpoint: updates, LOAD or SERVICE."""
 
 
-def negotiate(
-    accept: str, fmt: str | None, offered: Iterable[str], default: str, names: dict[str, str]
-) -> str | None:
-    """The media type to answer with, or None when nothing acceptable is offered."""
-    offered = list(offered)
-    if fmt:
-        wanted = names.get(fmt.lower(), fmt.lower())
-        if wanted in offered:
-            return wanted
-    ranges = _accepted(accept) if accept.strip() else ["*/*"]
-    for media in ranges:
-        if media == "*/*":
-            return default
-        if media.endswith("/*"):
-            major = media[:-1]
-            hit = default if default.startswith(major) else None
-            hit = hit or next((o for o in offered if o.startswith(major)), None)
-            if hit:
-                return hit
-        elif media in offered:
-            return media
-    return None
+class Unauthorised(SparqlError):
+    """An update without the server's token."""
+
+
+class Busy(SparqlError):
+    """Too many queries are running; try again."""
+
+
+class TimedOut(SparqlError):
+    """Stopped at the endpoint's time limit."""
+
+
+class ResultTooLarge(SparqlError):
+    """The serialised result is larger than the endpoint's cap."""
+
+
+class EvaluationFailed(SparqlError):
+    """The query or update could not be carried out (the store, the worker)."""
+
+
+class FederationFailed(SparqlError):
+    """A federated endpoint (SERVICE, when enabled) failed."""
+
+
+class NotAcceptable(SparqlError):
+    """The query answers with `answers` (GRAPH or RESULTS), in no format that was asked."""
+
+    def __init__(self, answers: str) -> None:
+        what = "a graph" if answers == GRAPH else "results"
+        super().__init__("not-acceptable", f"The query answers with {what}.")
+        self.answers = answers
+
+    def to_header(self) -> dict[str, Any]:
+        return {**super().to_header(), "answers": self.answers}
+
+    @classmethod
+    def from_header(cls, header: dict[str, Any]) -> SparqlError:
+        return cls(header["answers"])
+
+
+_KINDS: tuple[type[SparqlError], ...] = (
+    BadQuery,
+    Refused,
+    Unauthorised,
+    Busy,
+    TimedOut,
+    ResultTooLarge,
+    EvaluationFailed,
+    FederationFailed,
+    NotAcceptable,
+)
+_ERRORS = {kind.__name__: kind for kind in _KINDS}  # by the name the worker sends
 
 
 # -- what a query asks for --------------------------------------------------------------
@@ -307,21 +212,20 @@ class _TooLarge(Exception):
     pass
 
 
-class _CappedBuffer(io.RawIOBase):
-    """A write-only buffer that refuses to grow past `cap` bytes."""
+class _CappedBuffer(io.BytesIO):
+    """A buffer that refuses to grow past `cap` bytes."""
 
     def __init__(self, cap: int) -> None:
+        super().__init__()
         self.cap = cap
-        self.buffer = bytearray()
+        self.size = 0
 
-    def writable(self) -> bool:
-        return True
-
-    def write(self, b) -> int:  # type: ignore[override]
-        if len(self.buffer) + len(b) > self.cap:
+    def write(self, data: ReadableBuffer, /) -> int:
+        size = memoryview(data).nbytes
+        if self.size + size > self.cap:
             raise _TooLarge
-        self.buffer += b
-        return len(b)
+        self.size += size
+        return super().write(data)
 
 
 @dataclass
@@ -338,56 +242,42 @@ class SparqlEndpoint:
         self._slots = threading.BoundedSemaphore(self.config.max_concurrent)
         self.stats = EndpointStats()
 
-    # -- entry point ----------------------------------------------------------------
-
-    def handle(
-        self, request: SparqlRequest, *, authorised: bool, endpoint_url: str
-    ) -> SparqlResponse:
-        if request.kind == "description":
-            return self.service_description(endpoint_url, request.accept, request.format)
-        if request.kind == "update":
-            return self.update(request, authorised=authorised)
-        return self.query(request)
-
     # -- queries --------------------------------------------------------------------
 
-    def query(self, request: SparqlRequest) -> SparqlResponse:
-        if not self.config.allow_service and uses_service(request.text):
-            raise ProtocolError(
-                403,
+    def query(self, query: Query) -> Answer:
+        """The answer to `query`, or the `SparqlError` that says why there is none."""
+        if not self.config.allow_service and uses_service(query.text):
+            raise Refused(
                 "sparql-service-disabled",
                 "SERVICE (federated query) is disabled on this endpoint: the server does not "
                 "fetch other endpoints on a client's behalf.",
             )
-        options = self._dataset(request)
+        options = self._options(query)
         if not self._slots.acquire(timeout=self.config.timeout_s):
-            raise ProtocolError(
-                503, "sparql-busy", "Too many queries are running; try again.", {"Retry-After": "1"}
-            )
+            raise Busy("sparql-busy", "Too many queries are running; try again.")
         try:
             self.stats.queries += 1
             if self.config.isolation == "fork":
-                header, body = self._run_forked(request, options)
-            else:
-                header, body = _answer(self.store, request, options, self.config)
+                return self._run_forked(query, options)
+            return _answer(*_evaluate_to_header(self.store, query, options, self.config))
         finally:
             self._slots.release()
-        if header.get("error"):
-            raise ProtocolError(header["status"], header["rule"], header["error"])
-        return SparqlResponse(200, header["media_type"], body)
 
-    def _dataset(self, request: SparqlRequest) -> dict[str, object]:
-        options: dict[str, object] = {}
-        if request.default_graphs:
-            options["default_graph"] = [ox.NamedNode(g) for g in request.default_graphs]
-        elif self.config.union_default_graph and not uses_from(request.text):
+    def _options(self, query: Query) -> dict[str, Any]:
+        """`Store.query`'s options for `query`: its dataset and base IRI."""
+        options: dict[str, Any] = {}
+        if query.default_graphs:
+            options["default_graph"] = [ox.NamedNode(g) for g in query.default_graphs]
+        elif self.config.union_default_graph and not uses_from(query.text):
             # (a query's own FROM / FROM NAMED make its dataset: the union would override it)
             options["use_default_graph_as_union"] = True
-        if request.named_graphs:
-            options["named_graphs"] = [ox.NamedNode(g) for g in request.named_graphs]
+        if query.named_graphs:
+            options["named_graphs"] = [ox.NamedNode(g) for g in query.named_graphs]
+        if query.base_iri is not None:
+            options["base_iri"] = query.base_iri
         return options
 
-    def _run_forked(self, request: SparqlRequest, options: dict[str, object]) -> tuple[dict, bytes]:
+    def _run_forked(self, query: Query, options: dict[str, Any]) -> Answer:
         deadline = time.monotonic() + self.config.timeout_s
         for _attempt in range(3):
             read_fd, write_fd = os.pipe()
@@ -397,7 +287,7 @@ class SparqlEndpoint:
                 code = 0
                 try:
                     os.close(read_fd)
-                    _child(self.store, request, options, self.config, write_fd)
+                    _child(self.store, query, options, self.config, write_fd)
                 except BaseException:
                     code = 1
                 finally:
@@ -410,65 +300,58 @@ class SparqlEndpoint:
             if outcome == "no-probe" and time.monotonic() < deadline:
                 self.stats.retried_forks += 1
                 continue
-            if outcome in ("no-probe", "timeout"):
+            if isinstance(outcome, str):  # no probe, or the deadline passed
                 self.stats.timeouts += 1
-                raise ProtocolError(
-                    503,
+                raise TimedOut(
                     "query-timeout",
                     f"The query was stopped after the endpoint's limit of "
                     f"{self.config.timeout_s:g} s.",
                 )
-            data = outcome
-            head, _, body = data.partition(b"\n")
-            try:
-                return json.loads(head), body
-            except ValueError:
-                raise ProtocolError(500, "sparql-worker", "The query worker failed.") from None
-        raise ProtocolError(503, "query-timeout", "The query could not be started.")
+            return _read_answer(outcome)
+        raise TimedOut("query-timeout", "The query could not be started.")
 
     # -- updates --------------------------------------------------------------------
 
-    def update(self, request: SparqlRequest, *, authorised: bool) -> SparqlResponse:
+    def update(
+        self,
+        text: str,
+        *,
+        authorised: bool,
+        default_graphs: tuple[str, ...] = (),
+        named_graphs: tuple[str, ...] = (),
+    ) -> None:
+        """Carry out update `text` (with the store's prefixes), or raise the `SparqlError`
+        that says why not. A dataset for the update (`default_graphs`, `named_graphs`) is
+        not supported: the update says USING itself."""
         if not self.config.allow_update:
-            raise ProtocolError(
-                403, "sparql-update-disabled", "This endpoint is read-only: updates are disabled."
+            raise Refused(
+                "sparql-update-disabled", "This endpoint is read-only: updates are disabled."
             )
         if not authorised:
-            raise ProtocolError(
-                401,
-                "sparql-update-unauthorised",
-                "An update needs the server's bearer token.",
-                {"WWW-Authenticate": "Bearer"},
+            raise Unauthorised(
+                "sparql-update-unauthorised", "An update needs the server's bearer token."
             )
-        if not self.config.allow_load and uses_load(request.text):
-            raise ProtocolError(403, "sparql-load-disabled", "LOAD is disabled on this endpoint.")
-        if not self.config.allow_service and uses_service(request.text):
-            raise ProtocolError(
-                403, "sparql-service-disabled", "SERVICE is disabled on this endpoint."
-            )
-        if request.default_graphs or request.named_graphs:
-            raise ProtocolError(
-                400, "sparql-using-graph", "using-graph-uri and using-named-graph-uri are not "
+        if not self.config.allow_load and uses_load(text):
+            raise Refused("sparql-load-disabled", "LOAD is disabled on this endpoint.")
+        if not self.config.allow_service and uses_service(text):
+            raise Refused("sparql-service-disabled", "SERVICE is disabled on this endpoint.")
+        if default_graphs or named_graphs:
+            raise BadQuery(
+                "sparql-using-graph", "using-graph-uri and using-named-graph-uri are not "
                 "supported; write USING in the update.",
             )  # fmt: skip
         try:
-            self.store.update(request.text)
+            self.store.update(text)
         except SyntaxError as exc:
-            raise ProtocolError(400, "sparql-syntax", str(exc)) from None
+            raise BadQuery("sparql-syntax", str(exc)) from None
         except OSError as exc:
-            raise ProtocolError(500, "sparql-store", str(exc)) from None
-        return SparqlResponse(204, "text/plain", b"")
+            raise EvaluationFailed("sparql-store", str(exc)) from None
 
     # -- the service description ------------------------------------------------------
 
-    def service_description(
-        self, endpoint_url: str, accept: str = "", fmt: str | None = None
-    ) -> SparqlResponse:
-        media = negotiate(accept, fmt, GRAPH_FORMATS, DEFAULT_GRAPH, _GRAPH_NAMES)
-        if media is None:
-            raise ProtocolError(406, "not-acceptable", "The description is RDF: ask for Turtle.")
-        body = service_description(endpoint_url, self.config, self.store, GRAPH_FORMATS[media])
-        return SparqlResponse(200, media, body)
+    def description(self, endpoint_url: str, fmt: ox.RdfFormat) -> bytes:
+        """The endpoint at `endpoint_url` described (SPARQL 1.1 Service Description)."""
+        return service_description(endpoint_url, self.config, self.store, fmt)
 
 
 # -- the child's side ---------------------------------------------------------------------
@@ -476,8 +359,8 @@ class SparqlEndpoint:
 
 def _child(
     store: KnowledgeStore,
-    request: SparqlRequest,
-    options: dict[str, object],
+    query: Query,
+    options: dict[str, Any],
     config: EndpointConfig,
     fd: int,
 ) -> None:
@@ -487,7 +370,7 @@ def _child(
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
     store.raw_query("ASK { <urn:lmas:probe> <urn:lmas:probe> <urn:lmas:probe> }")
     os.write(fd, b"R")
-    header, body = _answer(store, request, options, config)
+    header, body = _evaluate_to_header(store, query, options, config)
     out = json.dumps(header).encode() + b"\n" + body
     view = memoryview(out)
     while view:
@@ -496,50 +379,72 @@ def _child(
     os.close(fd)
 
 
-def _answer(
-    store: KnowledgeStore,
-    request: SparqlRequest,
-    options: dict[str, object],
-    config: EndpointConfig,
-) -> tuple[dict, bytes]:
-    """Run the query and serialise it: (header, body); errors are headers with `error`."""
-
-    def error(status: int, rule: str, message: str) -> tuple[dict, bytes]:
-        return {"status": status, "rule": rule, "error": message}, b""
-
+def _read_answer(data: bytes) -> Answer:
+    """The answer the child sent, or the error it sent raised."""
+    head, _, body = data.partition(b"\n")
     try:
-        result = store.raw_query(request.text, **options)
+        header = json.loads(head)
+    except ValueError:
+        raise EvaluationFailed("sparql-worker", "The query worker failed.") from None
+    return _answer(header, body)
+
+
+def _evaluate_to_header(
+    store: KnowledgeStore, query: Query, options: dict[str, Any], config: EndpointConfig
+) -> tuple[dict[str, Any], bytes]:
+    """The answer as the worker sends it: a header (what the body is, or the error) and the
+    body. The error goes as data, not as the exception: its traceback holds the query's
+    result, which pyoxigraph lets only the thread that made it drop."""
+    try:
+        answer = _evaluate(store, query, options, config)
+    except SparqlError as exc:
+        return exc.to_header(), b""
+    return {"answers": answer.kind}, answer.body
+
+
+def _answer(header: dict[str, Any], body: bytes) -> Answer:
+    """The answer a header and body say, or the error they say raised."""
+    if "error" in header:
+        raise _ERRORS[header["error"]].from_header(header)
+    return Answer(header["answers"], body)
+
+
+def _evaluate(
+    store: KnowledgeStore, query: Query, options: dict[str, Any], config: EndpointConfig
+) -> Answer:
+    """Run the query and serialise its result in the format asked for its kind."""
+    try:
+        result = store.raw_query(query.text, **options)
     except SyntaxError as exc:
-        return error(400, "sparql-syntax", str(exc))
+        raise BadQuery("sparql-syntax", str(exc)) from None
     except (OSError, ValueError, TypeError) as exc:
-        return error(400, "sparql-query", str(exc))
+        raise BadQuery("sparql-query", str(exc)) from None
     out = _CappedBuffer(config.max_result_bytes)
     try:
         if isinstance(result, ox.QueryTriples):
-            media = negotiate(request.accept, request.format, GRAPH_FORMATS, DEFAULT_GRAPH,
-                              _GRAPH_NAMES)  # fmt: skip
-            if media is None:
-                return error(406, "not-acceptable", _not_acceptable("a graph", GRAPH_FORMATS))
-            ox.serialize(result, out, format=GRAPH_FORMATS[media], prefixes=_PREFIXES_FOR[media])
+            if query.graph_format is None:
+                raise NotAcceptable(GRAPH)
+            prefixes = _PREFIXES if query.graph_format in _PREFIXED_FORMATS else None
+            ox.serialize(result, out, format=query.graph_format, prefixes=prefixes)
+            kind = GRAPH
         else:
-            media = negotiate(request.accept, request.format, RESULTS_FORMATS, DEFAULT_RESULTS,
-                              _RESULTS_NAMES)  # fmt: skip
-            if media is None:
-                return error(406, "not-acceptable", _not_acceptable("results", RESULTS_FORMATS))
-            result.serialize(out, format=RESULTS_FORMATS[media])
+            if query.results_format is None:
+                raise NotAcceptable(RESULTS)
+            result.serialize(out, format=query.results_format)
+            kind = RESULTS
     except _TooLarge:
-        return error(
-            422,
+        raise ResultTooLarge(
             "result-cap",
             f"The result is larger than the endpoint's cap of {config.max_result_bytes} bytes; "
             "ask for fewer rows with LIMIT (and OFFSET to page).",
-        )
+        ) from None
     except (OSError, ValueError) as exc:
-        if config.allow_service and isinstance(exc, OSError) and uses_service(request.text):
-            return error(502, "sparql-service-failed", f"A federated endpoint failed: {exc}")
-        return error(500, "sparql-evaluation", str(exc))
-    charset = "; charset=utf-8" if media.startswith("text/") else ""
-    return {"status": 200, "media_type": media + charset}, bytes(out.buffer)
+        if config.allow_service and isinstance(exc, OSError) and uses_service(query.text):
+            raise FederationFailed(
+                "sparql-service-failed", f"A federated endpoint failed: {exc}"
+            ) from None
+        raise EvaluationFailed("sparql-evaluation", str(exc)) from None
+    return Answer(kind, out.getvalue())
 
 
 _PREFIXES = {
@@ -551,14 +456,7 @@ _PREFIXES = {
     "xsd": ns.XSD,
     "owl": ns.OWL,
 }
-_PREFIXES_FOR = {
-    m: (_PREFIXES if f in (ox.RdfFormat.TURTLE, ox.RdfFormat.RDF_XML) else None)
-    for m, f in GRAPH_FORMATS.items()
-}
-
-
-def _not_acceptable(what: str, formats: dict[str, object]) -> str:
-    return f"The query answers with {what}; ask for one of: {', '.join(formats)}."
+_PREFIXED_FORMATS = (ox.RdfFormat.TURTLE, ox.RdfFormat.RDF_XML)
 
 
 def _collect(fd: int, pid: int, deadline: float, probe_timeout_s: float) -> bytes | str:
@@ -672,6 +570,7 @@ def service_description(
                  "SPARQL_Results_TSV", "Turtle", "N-Triples", "JSON-LD", "RDF_XML"):  # fmt: skip
         triples.append(ox.Triple(sd, p("resultFormat"), ox.NamedNode(_FORMATS_W3 + name)))
     graphs = store.raw_query("SELECT DISTINCT ?g WHERE { GRAPH ?g { } }")
+    assert isinstance(graphs, ox.QuerySolutions)  # a SELECT
     for i, graph in enumerate(sorted(row["g"].value for row in graphs)):
         named = ox.BlankNode(f"g{i}")
         triples += [
@@ -680,4 +579,4 @@ def service_description(
             ox.Triple(named, p("name"), ox.NamedNode(graph)),
         ]
     prefixes = {"sd": SD, "rdfs": ns.RDFS} if fmt in (ox.RdfFormat.TURTLE,) else None
-    return ox.serialize(triples, format=fmt, prefixes=prefixes)
+    return ox.serialize(triples, format=fmt, prefixes=prefixes) or b""  # (None: to a file)

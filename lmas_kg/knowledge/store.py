@@ -2,14 +2,18 @@
 
 Each kind of content lives in its own named graph (`lmas_kg.knowledge.namespaces`). Everything that
 belongs together is written in one transaction: one `extend` or one SPARQL update request,
-which Oxigraph applies whole or not at all.
+which Oxigraph applies whole or not at all; `KnowledgeStore.transaction` makes one request
+of several writes.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pyoxigraph as ox
 
@@ -19,6 +23,7 @@ from lmas_kg.knowledge.resources import ontology_file
 ONTOLOGY_FILES = ("flermo.ttl", "hollonto.ttl", "holontology.ttl")
 
 Row = dict[str, ox.NamedNode | ox.BlankNode | ox.Literal | None]
+Object = ox.NamedNode | ox.BlankNode | ox.Literal | ox.Triple
 
 
 class StoreError(RuntimeError):
@@ -31,6 +36,9 @@ class KnowledgeStore:
     Writes are serialised by a lock so a multi-threaded server never interleaves two
     transactions of its own; reads run on Oxigraph's snapshots and need no lock.
     """
+
+    _staged: list[str] | None = None  # the writes of a unit of work (`transaction`)
+    _ended = False  # the unit of work is over
 
     def __init__(self, path: Path | str | None = None, *, load_ontology: bool = True) -> None:
         self.path = None if path is None else Path(path)
@@ -53,6 +61,8 @@ class KnowledgeStore:
         solutions = self._store.query(
             ns.SPARQL_PREFIXES + "\n" + query, use_default_graph_as_union=union
         )
+        if not isinstance(solutions, ox.QuerySolutions):
+            raise TypeError("select() runs a SELECT query")
         names = [v.value for v in solutions.variables]
         return [{n: s[n] for n in names} for s in solutions]
 
@@ -62,19 +72,25 @@ class KnowledgeStore:
         )
 
     def construct(self, query: str, *, union: bool = True) -> list[ox.Triple]:
-        return list(
-            self._store.query(ns.SPARQL_PREFIXES + "\n" + query, use_default_graph_as_union=union)
+        triples = self._store.query(
+            ns.SPARQL_PREFIXES + "\n" + query, use_default_graph_as_union=union
         )
+        if not isinstance(triples, ox.QueryTriples):
+            raise TypeError("construct() runs a CONSTRUCT or DESCRIBE query")
+        return list(triples)
 
-    def raw_query(self, query: str, **options: object) -> object:
-        """A query exactly as given (no prefixes added), for the SPARQL endpoint."""
+    def raw_query(
+        self, query: str, **options: Any
+    ) -> ox.QuerySolutions | ox.QueryBoolean | ox.QueryTriples:
+        """A query exactly as given (no prefixes added), with `Store.query`'s options (e.g.
+        `default_graph`, `base_iri`), for the SPARQL endpoint."""
         return self._store.query(query, **options)
 
     def quads(self, graph: str | None = None) -> Iterator[ox.Quad]:
         g = None if graph is None else ox.NamedNode(graph)
         return self._store.quads_for_pattern(None, None, None, g)
 
-    def objects(self, subject: str, predicate: str, graph: str) -> list[ox.Term]:
+    def objects(self, subject: str, predicate: str, graph: str) -> list[Object]:
         """The objects of `subject predicate ?o` in one graph: a pattern lookup, no query parse."""
         quads = self._store.quads_for_pattern(
             ox.NamedNode(subject), ox.NamedNode(predicate), None, ox.NamedNode(graph)
@@ -91,17 +107,21 @@ class KnowledgeStore:
         return next(iter(self.quads(graph)), None) is not None
 
     def dump_graph(self, graph: str, fmt: ox.RdfFormat = ox.RdfFormat.TURTLE) -> bytes:
-        return self._store.dump(format=fmt, from_graph=ox.NamedNode(graph))
+        return self._store.dump(format=fmt, from_graph=ox.NamedNode(graph)) or b""
 
     # -- writing ---------------------------------------------------------------
 
     def update(self, sparql: str) -> None:
         """One SPARQL update request, applied as one transaction."""
-        with self.write_lock:
-            self._store.update(ns.SPARQL_PREFIXES + "\n" + sparql)
+        if not self._stage(sparql):
+            with self.write_lock:
+                self._store.update(ns.SPARQL_PREFIXES + "\n" + sparql)
 
     def add_quads(self, quads: Iterable[ox.Quad]) -> None:
         """Add quads in one transaction."""
+        if self._staged is not None:
+            self._stage(_insert_data(quads))
+            return
         with self.write_lock:
             self._store.extend(list(quads))
 
@@ -109,8 +129,42 @@ class KnowledgeStore:
         """Replace the content of a named graph by `triples`, in one transaction."""
         body = " .\n".join(f"{t.subject} {t.predicate} {t.object}" for t in triples)
         sparql = f"DROP SILENT GRAPH <{graph}> ;\nINSERT DATA {{ GRAPH <{graph}> {{ {body} }} }}"
-        with self.write_lock:
-            self._store.update(sparql)
+        if not self._stage(sparql):
+            with self.write_lock:
+                self._store.update(sparql)
+
+    @contextlib.contextmanager
+    def transaction(self) -> Iterator[KnowledgeStore]:
+        """One unit of work: the store to write through in the block, every write staged and
+        all of them applied together, as one SPARQL update request (one Oxigraph
+        transaction), when the block ends; none when it raises (or when applying fails).
+
+        Reads see the store as it was before the block: staged writes are not visible until
+        they are applied. Only writes through the yielded store are part of the unit (other
+        threads write on as usual); hold `write_lock` around the block when what it reads
+        must not change before its writes land. The updates are joined into one request
+        with one prologue, so an update given to `update` in the block declares no PREFIX
+        or BASE of its own (the store's prefixes are declared for it). Units nest: an inner
+        unit's writes join the outer one's.
+        """
+        unit = copy.copy(self)
+        unit._staged = []
+        try:
+            yield unit
+        finally:
+            unit._ended = True
+        if unit._staged:
+            self.update(" ;\n".join(unit._staged))
+
+    def _stage(self, sparql: str) -> bool:
+        """Whether this store is a unit of work, which keeps `sparql` for its end (else the
+        caller writes it now)."""
+        if self._staged is None:
+            return False
+        if self._ended:
+            raise StoreError("a write through a unit of work (transaction) that has ended")
+        self._staged.append(sparql)
+        return True
 
     def clear_graph(self, graph: str) -> None:
         self.update(f"DROP SILENT GRAPH <{graph}>")
@@ -130,3 +184,15 @@ class KnowledgeStore:
                 ox.parse(path=str(path), format=ox.RdfFormat.TURTLE, rename_blank_nodes=True)
             )
         self.replace_graph(ns.ONTOLOGY_GRAPH, triples)
+
+
+def _insert_data(quads: Iterable[ox.Quad]) -> str:
+    """`quads` as one SPARQL INSERT DATA operation."""
+    body = []
+    for q in quads:
+        triple = f"{q.subject} {q.predicate} {q.object} ."
+        if isinstance(q.graph_name, ox.DefaultGraph):
+            body.append(triple)
+        else:
+            body.append(f"GRAPH {q.graph_name} {{ {triple} }}")
+    return "INSERT DATA { " + "\n".join(body) + " }"

@@ -15,7 +15,6 @@ Oxigraph. Each SHACL result is told back as a file, a JSON pointer, the shape's 
 from __future__ import annotations
 
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
@@ -185,7 +184,7 @@ def shacl_violations(mapped: MappedCase) -> list[Violation]:
     """Run the shapes over a mapped case and tell each result in terms of the files."""
     shapes = shapes_graph()
     conforms, report, _ = pyshacl.validate(
-        data_store(mapped.triples),
+        data_store(mapped.triples),  # type: ignore[arg-type]  # pyshacl takes Oxigraph, untyped
         shacl_graph=shapes,
         inference="none",
         inplace=True,
@@ -259,20 +258,3 @@ def _readable(message: str, focus: Any, value: Any) -> str:
         return repr(ident)
 
     return _ID_IRI.sub(show, message).replace("<'", "'").replace("'>", "'")
-
-
-# -- the CLI -------------------------------------------------------------------------
-
-
-def run_validate(case_dir: Path | str) -> int:
-    """`lmas validate CASE_DIR`: print the verdict; 0 when valid, 1 with the violations."""
-    outcome = check_case_dir(case_dir)
-    if outcome.valid:
-        n = len(outcome.mapped.triples) if outcome.mapped is not None else 0
-        print(f"✓ {case_dir}: valid ({n} triples)")
-        return 0
-    n = len(outcome.violations)
-    print(f"✗ {case_dir}: {n} violation{'s' if n != 1 else ''}", file=sys.stderr)
-    for v in outcome.violations:
-        print(str(v))
-    return 1

@@ -8,28 +8,24 @@ The pipeline of `search` (docs/planning.md, "The search"), all in integer ticks
    the best restart (small cases: the exact model, which can prove the optimum);
 4. `realise.realise`: concrete units and transporters, moves and transports;
 5. `tighten`: with the unit sequences fixed, the allowances replaced by exact travel.
-`lns` (experimental, off) re-solves neighbourhoods of the slot model instead of step 3.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ortools.sat.python import cp_model
-
-from lmas_kg.knowledge.case import Cell
 from lmas_kg.planning.greedy import best_greedy, grasp, greedy
 from lmas_kg.planning.instance import Instance, Solution
 from lmas_kg.planning.problem import PlanningProblem, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 from lmas_kg.planning.realise import Realised, realise, realise_fixed
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.planning.slot_model import (
-    PlanningModel,
+from lmas_kg.planning.slot_model import PlanningModel
+from lmas_kg.planning.slot_pool import (
     Slot,
     candidate_kinds,
     exact_in_ticks,
@@ -43,7 +39,6 @@ CANDIDATES = 3  # station types per operation in the CP model of flexible cases.
 CANDIDATES_ABOVE = 8.0  # ...when operations have more options than this on average
 EXACT_MAX_OPS = 10  # the exact model (all cells, explicit routing) up to this size...
 EXACT_MAX_SLOTS = 32  # ...and this many slots (one per operation and capable type)
-LNS_PARAMS = {"cp_model_probing_level": 0, "symmetry_level": 0}
 
 
 @dataclass
@@ -67,12 +62,11 @@ def search(
     log: bool = False,
     tighten_share: float = 0.35,
     grasp_share: float = 0.25,
-    mode: str = "mono",
-    after_first=None,
+    after_first: Callable[[], None] | None = None,
     candidates: int | None = None,
 ) -> SearchResult:
-    """Greedy (first plan), randomised greedy restarts, CP-SAT over the slot pool (LNS or
-    monolithic), exact-travel tightening of the best plan."""
+    """Greedy (first plan), randomised greedy restarts, CP-SAT over the slot pool,
+    exact-travel tightening of the best plan."""
     tracker = tracker or ProgressTracker()
     t0 = time.monotonic()
     notes: list[str] = []
@@ -85,8 +79,8 @@ def search(
         return SearchResult(None, None, 0, "infeasible", None, None, ["greedy found no plan"])
     real0 = realise(inst, hint)
     best, best_sched = hint, real0.schedule
-    tracker.solution(best_sched.makespan_s, "greedy")
-    notes.append(f"greedy makespan {best_sched.makespan_s:.1f} s")
+    tracker.solution(_ms(best_sched), "greedy")
+    notes.append(f"greedy makespan {_ms(best_sched):.1f} s")
     if after_first is not None:
         after_first()  # e.g. the lower bounds, once a first schedule is in hand
     if is_small(problem):
@@ -102,11 +96,11 @@ def search(
         max(t0 + time_limit_s * grasp_share, time.monotonic() + 0.1 * time_limit_s),
     )
     hint, pool, runs = grasp(inst, hint, rng, grasp_end, tracker)
-    for sol in pool:
-        sched = realise(inst, sol).schedule
-        if sched.makespan_s < best_sched.makespan_s - 1e-9:
-            best, best_sched = sol, sched
-    notes.append(f"restarts: {runs} runs, best {best_sched.makespan_s:.1f} s")
+    for cand in pool:
+        sched = realise(inst, cand).schedule
+        if _ms(sched) < _ms(best_sched) - 1e-9:
+            best, best_sched = cand, sched
+    notes.append(f"restarts: {runs} runs, best {_ms(best_sched):.1f} s")
     open_ops = problem.open_operations
     avg_options = sum(len(inst.p[o.id]) for o in open_ops) / max(1, len(open_ops))
     if candidates is None:
@@ -119,42 +113,37 @@ def search(
     model = PlanningModel(inst, slots, horizon=hint.makespan, kinds_for=kinds_for)
     tracker.set_phase("search")
     deadline = t0 + time_limit_s * (1.0 - tighten_share)
-    optimal = False
-    if mode == "lns" and mapping is not None:
-        sol, stats = lns(model, hint, mapping, deadline, threads, tracker, seed)
-        notes.append(f"lns: {stats}")
-    else:
-        if mapping is not None:
-            model.add_hint(hint, mapping)
-        res = model.solve(
-            deadline - time.monotonic(),
-            threads,
-            tracker,
-            log=log,
-            seed=seed,
-            stall_s=max(4.0, STALL_SHARE * time_limit_s),
-        )
-        notes.append(f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
-        sol = res.solution
-        optimal = res.status == "OPTIMAL"
-        if not optimal and time.monotonic() < deadline - 0.5:
-            # the CP search stalled: spend the rest of its share on more restarts
-            _, more, runs2 = grasp(inst, hint, rng, deadline, tracker)
-            ex = [_better(inst, _at(pool, 1), _at(more, 1))]
-            pool = [_better(inst, pool[0], more[0]), *[x for x in ex if x is not None]]
-            notes.append(f"cp-sat stalled; {runs2} more restarts")
-            for cand in pool:
-                sched = realise(inst, cand).schedule
-                if sched.makespan_s < best_sched.makespan_s - 1e-9:
-                    best, best_sched = cand, sched
+    if mapping is not None:
+        model.add_hint(hint, mapping)
+    res = model.solve(
+        deadline - time.monotonic(),
+        threads,
+        tracker,
+        log=log,
+        seed=seed,
+        stall_s=max(4.0, STALL_SHARE * time_limit_s),
+    )
+    notes.append(f"cp-sat {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
+    sol = res.solution
+    optimal = res.status == "OPTIMAL"
+    if not optimal and time.monotonic() < deadline - 0.5:
+        # the CP search stalled: spend the rest of its share on more restarts
+        _, more, runs2 = grasp(inst, hint, rng, deadline, tracker)
+        ex = _better(_at(pool, 1), _at(more, 1))
+        pool = [_best_of(pool[0], more[0]), *([ex] if ex is not None else [])]
+        notes.append(f"cp-sat stalled; {runs2} more restarts")
+        for cand in pool:
+            sched = realise(inst, cand).schedule
+            if _ms(sched) < _ms(best_sched) - 1e-9:
+                best, best_sched = cand, sched
     if sol is not None:
         r = realise(inst, sol)
-        if r.schedule.makespan_s <= best_sched.makespan_s + 1e-9:
+        if _ms(r.schedule) <= _ms(best_sched) + 1e-9:
             best, best_sched = sol, r.schedule
     # exact travel: fix unit sequences and cells, re-optimise timing and assignment, for
     # the CP plan (the most slack in its allowances) and the best exact-greedy plan
     tracker.set_phase("exact-travel")
-    todo = [sol if sol is not None else hint] + [x for x in pool[1:] if x is not None]
+    todo = [sol if sol is not None else hint, *pool[1:]]
     for n, cand in enumerate(todo):
         remaining = time_limit_s - (time.monotonic() - t0)
         share = remaining * (0.6 if n == 0 and len(todo) > 1 else 1.0)
@@ -163,12 +152,10 @@ def search(
         better = tighten(inst, cand, share, threads, tracker, seed)
         if better is not None:
             sol2, sched2 = better
-            if sched2.makespan_s < best_sched.makespan_s - 1e-9:
-                notes.append(
-                    f"exact travel: {best_sched.makespan_s:.1f} -> {sched2.makespan_s:.1f} s"
-                )
+            if _ms(sched2) < _ms(best_sched) - 1e-9:
+                notes.append(f"exact travel: {_ms(best_sched):.1f} -> {_ms(sched2):.1f} s")
                 best, best_sched = sol2, sched2
-    tracker.solution(best_sched.makespan_s)
+    tracker.solution(_ms(best_sched))
     return SearchResult(
         best,
         best_sched,
@@ -180,14 +167,24 @@ def search(
     )
 
 
-def _at(xs: list, i: int):
+def _ms(schedule: Schedule) -> float:
+    """The makespan of a realised plan (always set: it holds every operation)."""
+    assert schedule.makespan_s is not None
+    return schedule.makespan_s
+
+
+def _at(xs: list[Solution], i: int) -> Solution | None:
     return xs[i] if i < len(xs) else None
 
 
-def _better(inst: Instance, a: Solution | None, b: Solution | None) -> Solution | None:
+def _best_of(a: Solution, b: Solution) -> Solution:
+    return a if a.makespan <= b.makespan else b
+
+
+def _better(a: Solution | None, b: Solution | None) -> Solution | None:
     if a is None or b is None:
         return a or b
-    return a if a.makespan <= b.makespan else b
+    return _best_of(a, b)
 
 
 def is_small(problem: PlanningProblem) -> bool:
@@ -227,12 +224,12 @@ def exact_search(
     notes.append(f"exact model {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
     if res.solution is not None:
         sched = realise(inst, res.solution).schedule
-        if sched.makespan_s <= best_sched.makespan_s + 1e-9:
+        if _ms(sched) <= _ms(best_sched) + 1e-9:
             best, best_sched = res.solution, sched
     bound = 0
     if exact_in_ticks(inst):
         if res.status == "OPTIMAL":
-            bound = ticks(best_sched.makespan_s, up=False)
+            bound = ticks(_ms(best_sched), up=False)
         elif res.status == "FEASIBLE":
             bound = res.bound
         if bound:
@@ -248,175 +245,6 @@ def exact_search(
     )
 
 
-def lns(
-    model: PlanningModel,
-    hint: Solution,
-    mapping: dict[int, int],
-    deadline: float,
-    threads: int,
-    tracker: ProgressTracker | None,
-    seed: int = 0,
-) -> tuple[Solution | None, str]:
-    """Large-neighbourhood search over the full model.
-
-    Each step fixes the station (slot) choice of every operation outside a neighbourhood
-    (a time window, one or two assemblies, or the operations of a few stations), keeps all
-    times free, and lets CP-SAT re-optimise from a complete hint; improvements are kept
-    and the neighbourhood size adapts to how quickly the steps close.
-    """
-    inst, prob = model.inst, model.inst.problem
-    rng = random.Random(seed)
-    # step 0: complete the greedy hint by fixing every assignment to it
-    fixed_all = {
-        k: (1 if mapping[hint.op_station[k[0]]] == k[1] else 0)
-        for k in model.assign
-        if k[0] not in prob.frozen
-    }
-    values, sol, status = _lns_step(model, None, fixed_all, {}, 3.0, threads, hint, mapping)
-    step_limit = 1.5
-    if values is None:
-        return None, "hint completion failed"
-    cur_obj = sol.makespan
-    if tracker is not None:
-        tracker.solution(seconds(cur_obj))
-    open_ops = [o.id for o in prob.open_operations]
-    size = max(4, min(len(open_ops) // 4, 14))
-    steps = improved = 0
-    kinds_of = {o: set(inst.p[o]) for o in open_ops}
-    while time.monotonic() < deadline - 0.2:
-        steps += 1
-        kind = rng.choice(("window", "window", "window", "assembly", "station"))
-        starts = {o: values[model.start[o].Index()] for o in open_ops}
-        t1 = -1
-        if kind == "window":
-            o0 = rng.choice(open_ops)
-            order = sorted(open_ops, key=lambda o: abs(starts[o] - starts[o0]))
-            relax = set(order[:size])
-            t1 = min(starts[o] for o in relax)
-        elif kind == "assembly":
-            asms = list(prob.assemblies)
-            rng.shuffle(asms)
-            relax = set()
-            for a in asms:
-                relax |= {o for o in a.operations if o not in prob.frozen}
-                if len(relax) >= size:
-                    break
-        else:
-            used = sorted(
-                {si for (o, si), y in model.assign.items() if o in starts and values[y.Index()]}
-            )
-            rng.shuffle(used)
-            relax = set()
-            for si in used:
-                relax |= {
-                    o
-                    for (o, sj), y in model.assign.items()
-                    if sj == si and o in starts and values[y.Index()]
-                }
-                if len(relax) >= size:
-                    break
-        fixed = {
-            k: values[y.Index()]
-            for k, y in model.assign.items()
-            if k[0] not in relax and k[0] not in prob.frozen
-        }
-        free_kinds = set().union(*(kinds_of[o] for o in relax)) if relax else set()
-        fixed_slots = {
-            s.index: values[model.present[s.index].Index()]
-            for s in model.slots
-            if s.frozen_id is None and s.kind not in free_kinds
-        }
-        # keep the order of the operations that stay: per station and per assembly
-        chains: list[tuple[str, str]] = []
-        per_slot: dict[int, list[str]] = {}
-        for (o, si), y in model.assign.items():
-            if o in starts and o not in relax and values[y.Index()]:
-                per_slot.setdefault(si, []).append(o)
-        for lst in per_slot.values():
-            lst.sort(key=lambda o: starts[o])
-            chains.extend(itertools.pairwise(lst))
-        for o_list in sol.sequence.values():
-            keep = [o for o in o_list if o in starts and o not in relax]
-            chains.extend(itertools.pairwise(keep))
-        fixed_cells = {k: values[z.Index()] for k, z in model.zcell.items() if k[0] in fixed_slots}
-        # everything that starts before the window stays exactly where it is
-        pinned = {o: starts[o] for o in open_ops if o not in relax and starts[o] < t1}
-        limit = min(step_limit, deadline - time.monotonic())
-        if limit < 0.1:
-            break
-        v2, sol2, status = _lns_step(
-            model,
-            values,
-            fixed,
-            fixed_slots,
-            limit,
-            threads,
-            chains=chains,
-            cells=fixed_cells,
-            pinned=pinned,
-        )
-        if v2 is not None and sol2.makespan <= cur_obj:
-            if sol2.makespan < cur_obj:
-                improved += 1
-                if tracker is not None:
-                    tracker.solution(seconds(sol2.makespan))
-            values, sol, cur_obj = v2, sol2, sol2.makespan
-        size = min(len(open_ops), size + 1) if status == "OPTIMAL" else max(3, size - 1)
-    return sol, f"{steps} steps, {improved} improving, final size {size}"
-
-
-def _lns_step(
-    model: PlanningModel,
-    values: list[int] | None,
-    fixed: dict[tuple[str, int], int],
-    fixed_slots: dict[int, int],
-    limit: float,
-    threads: int,
-    hint: Solution | None = None,
-    mapping: dict[int, int] | None = None,
-    chains: list[tuple[str, str]] = (),
-    cells: dict[tuple[int, Cell], int] | None = None,
-    pinned: dict[str, int] | None = None,
-):
-    m2 = model.m.Clone()
-    m2.ClearHints()
-    for a, b in chains:
-        sb = m2.GetIntVarFromProtoIndex(model.start[b].Index())
-        ea = m2.GetIntVarFromProtoIndex(model.end[a].Index())
-        m2.Add(sb >= ea)
-    for o, v in (pinned or {}).items():
-        m2.Add(m2.GetIntVarFromProtoIndex(model.start[o].Index()) == v)
-    for (si, c), v in (cells or {}).items():
-        z = model.zcell[(si, c)]
-        if isinstance(z, cp_model.IntVar) and z.Index() >= 0:
-            m2.Add(m2.GetIntVarFromProtoIndex(z.Index()) == v)
-    for k, v in fixed.items():
-        m2.Add(m2.GetIntVarFromProtoIndex(model.assign[k].Index()) == v)
-    for si, v in fixed_slots.items():
-        m2.Add(m2.GetIntVarFromProtoIndex(model.present[si].Index()) == v)
-    if values is not None:
-        for i, v in enumerate(values):
-            m2.AddHint(m2.GetIntVarFromProtoIndex(i), v)
-    elif hint is not None and mapping is not None:
-        saved = model.m
-        model.m = m2
-        try:
-            model.add_hint(hint, mapping)
-        finally:
-            model.m = saved
-    solver = cp_model.CpSolver()
-    solver.parameters.max_time_in_seconds = max(0.05, limit)
-    solver.parameters.num_workers = threads
-    for k, v in LNS_PARAMS.items():
-        setattr(solver.parameters, k, v)
-    st = solver.Solve(m2)
-    name = solver.StatusName(st)
-    if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        return None, None, name
-    vals = list(solver.ResponseProto().solution)
-    return vals, model.extract(solver), name
-
-
 def tighten(
     inst: Instance,
     sol: Solution,
@@ -428,7 +256,7 @@ def tighten(
     """Re-optimise with each station's cell and each unit's station sequence fixed, the
     travel allowances replaced by exact unit travel (op assignment and timing stay free)."""
     r = realise(inst, sol)
-    slots = []
+    slots: list[Slot] = []
     for i, st in enumerate(sol.stations):
         slots.append(Slot(i, st.kind, (st.cell,), st.frozen_id))
     exact = {u: seq for u, seq in r.unit_sequences.items() if seq}
@@ -436,7 +264,7 @@ def tighten(
     # presence is fixed: every station of the plan stays
     for s in slots:
         if s.frozen_id is None:
-            model.m.Add(model.present[s.index] == 1)
+            model.m.add(model.present[s.index] == 1)
     # without allowances the transporter cumulative is still allowance-based (exact in
     # realise); unit travel is exact
     model.add_hint(sol, {i: i for i in range(len(sol.stations))})
@@ -453,11 +281,12 @@ def tighten(
 def solver_version() -> str:
     import ortools
 
-    return ortools.__version__
+    return str(ortools.__version__)  # type: ignore[attr-defined]  # not in ortools' stubs
 
 
 def chain_bound_s(problem: PlanningProblem) -> float:
-    """A simple lower bound (seconds) in case `lmas_kg.planning.bounds` is not available.
+    """A simple lower bound (seconds), the part `cpsat-chain`: the one `plan` still has
+    when `bounds.lower_bound` fails.
 
     max over assemblies of release + earliest possible first ready + sum of shortest
     processing times (an assembly's operations never overlap), and the work bound over
@@ -474,7 +303,7 @@ def chain_bound_s(problem: PlanningProblem) -> float:
             nearest = min(
                 (
                     u.release_s
-                    + min(problem.travel_s(u.speed_m_s, u.cell, c) for c in problem.allowed_cells)
+                    + min(problem.travel_s(u.cell, c, u.speed_m_s) for c in problem.allowed_cells)
                     for u in us
                 ),
                 default=0.0,

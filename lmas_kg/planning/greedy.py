@@ -4,6 +4,10 @@
 within the travel allowances, so its plan is a point of the slot model (a CP-SAT hint);
 `greedy_exact` is the same with exact unit and transporter travel (its plans are valid
 as they stand); `grasp` restarts both with random priorities (docs/planning.md, §2).
+
+One piece (over 500 lines): the two schedulers are one Giffler-Thompson loop with two
+ways of timing a formation and a transport, and share its state (`_GStation`,
+`_Progress`) and helpers; `grasp` alternates them on one random stream.
 """
 
 from __future__ import annotations
@@ -13,8 +17,10 @@ import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from lmas_kg.knowledge.case import Cell
+from lmas_kg.planning.geometry import as_cell
 from lmas_kg.planning.instance import Instance, Solution, Station
 from lmas_kg.planning.problem import Operation, StationKind, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
@@ -33,9 +39,18 @@ class _GStation:
     units: list[str] = field(default_factory=list)
 
 
+# an option for an operation: ((end, start), how: ("old", station index, *transport) or
+# ("new", type, cell, setup start, units, stations dissolved, *transport))
+Option = tuple[tuple[int, int], tuple[Any, ...]]
+
+
 def _pick_candidate(
-    cands: list, window: int, remaining: dict[str, int], noise: float, rng: random.Random | None
-) -> tuple:
+    cands: list[tuple[Option, Operation]],
+    window: int,
+    remaining: dict[str, int],
+    noise: float,
+    rng: random.Random | None,
+) -> tuple[Option, Operation]:
     """Giffler-Thompson choice: among the candidates that can start before the earliest
     completion (plus `window`), the one whose assembly has the most work left (randomised by
     `noise` when an `rng` is given)."""
@@ -106,12 +121,16 @@ def _ready_operations(inst: Instance, done: set[str]) -> list[Operation]:
 
 
 def _best_standing(
-    stations: list[_GStation], kind_id: str, p: int, release: int, arrival
-) -> tuple | None:
+    stations: list[_GStation],
+    kind_id: str,
+    p: int,
+    release: int,
+    arrival: Callable[[Cell], tuple[Any, ...]],
+) -> Option | None:
     """Among the standing stations of `kind_id`, the one where the operation ends soonest:
     ((end, start), ("old", index, *how the assembly gets there)); `arrival(cell)` gives
     (time the assembly can be there, or -1 if it cannot, *how)."""
-    best = None
+    best: Option | None = None
     for i, g in enumerate(stations):
         if g.kind != kind_id or g.dissolve is not None or not g.accepts:
             continue
@@ -125,7 +144,7 @@ def _best_standing(
     return best
 
 
-def _sooner(a: tuple | None, b: tuple | None) -> tuple | None:
+def _sooner(a: Option | None, b: Option | None) -> Option | None:
     """The candidate with the smaller key; `a` on ties."""
     return b if a is None or (b is not None and b[0] < a[0]) else a
 
@@ -181,7 +200,7 @@ def _stations_out(stations: list[_GStation]) -> list[Station]:
     out = []
     for g in stations:
         d = g.dissolve if g.dissolve is not None else max(g.free_at, g.ready)
-        out.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id, tuple(g.units)))
+        out.append(Station(g.kind, g.cell, g.setup, d, g.frozen_id))
     return out
 
 
@@ -259,7 +278,7 @@ def _take_units(
 
 
 def _station_for(
-    choice: tuple,
+    choice: tuple[Any, ...],
     stations: list[_GStation],
     inst: Instance,
     cell_free: dict[Cell, int],
@@ -269,7 +288,8 @@ def _station_for(
     """The index of the chosen station: a standing one ("old", i, ...) or one formed now
     ("new", type, cell, setup start, units, stations dissolved, ...)."""
     if choice[0] == "old":
-        return choice[1]
+        index: int = choice[1]
+        return index
     return _form_station(stations, choice[1:6], inst, cell_free, unit_holder, unit_avail)
 
 
@@ -430,7 +450,7 @@ def greedy_exact(
     def trip(u: str, a: Cell, b: Cell) -> int:
         k = (u, a, b)
         if k not in trip_cache:
-            trip_cache[k] = prob.travel_ticks(unit_speed[u], a, b)
+            trip_cache[k] = prob.travel_ticks(a, b, unit_speed[u])
         return trip_cache[k]
 
     sid_of = _add_kept_stations(stations, inst, unit_holder, unit_avail)
@@ -446,7 +466,7 @@ def greedy_exact(
         for t in state.history.transports:
             if t.transporter in tr_pos and ticks(t.end_s) >= tr_avail[t.transporter]:
                 tr_avail[t.transporter] = ticks(t.end_s)
-                tr_pos[t.transporter] = tuple(t.to_cell)
+                tr_pos[t.transporter] = as_cell(t.to_cell)
 
     pl = _Progress.start(inst, stations, sid_of)
     op_station, op_start, sequence = pl.op_station, pl.op_start, pl.sequence
@@ -460,12 +480,13 @@ def greedy_exact(
             return asm_free[asm], None, None
         if not tr_avail:
             return -1, None, None
-        best = None
+        best: tuple[int, int, str] | None = None
         for t in tr_avail:
-            ts = max(asm_free[asm], tr_avail[t] + prob.travel_ticks(tr_speed[t], tr_pos[t], here))
-            end = ts + prob.travel_ticks(tr_speed[t], here, cell)
+            ts = max(asm_free[asm], tr_avail[t] + prob.travel_ticks(tr_pos[t], here, tr_speed[t]))
+            end = ts + prob.travel_ticks(here, cell, tr_speed[t])
             if best is None or (end, ts, t) < best:
                 best = (end, ts, t)
+        assert best is not None  # tr_avail is not empty
         return best
 
     def formation(kind_id: str, c: Cell) -> tuple[int, list[str], set[int]] | None:
@@ -486,7 +507,7 @@ def greedy_exact(
 
     while ready_ops := _ready_operations(inst, done):
         alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
-        forms: dict[tuple[str, Cell], tuple | None] = {}
+        forms: dict[tuple[str, Cell], tuple[int, list[str], set[int]] | None] = {}
         cands = []
         for op in ready_ops:
             best = None
@@ -531,7 +552,8 @@ def greedy_exact(
         est = max(inst.release[op.id], g.free_at, g.ready, arr)
         if ts is not None:
             here = asm_cell[op.assembly]
-            tr_avail[tr] = ts + prob.travel_ticks(tr_speed[tr], here, g.cell)
+            assert here is not None and tr is not None  # a transport comes from a cell
+            tr_avail[tr] = ts + prob.travel_ticks(here, g.cell, tr_speed[tr])
             tr_pos[tr] = g.cell
             transport_start[op.id] = ts
             transporter_of[op.id] = tr
@@ -543,7 +565,9 @@ def greedy_exact(
     return sol
 
 
-def best_greedy(inst: Instance, tries: int = 12, seed: int = 0, budget_s: float = 2.0):
+def best_greedy(
+    inst: Instance, tries: int = 12, seed: int = 0, budget_s: float = 2.0
+) -> Solution | None:
     """The deterministic greedy plus a few randomised priority variants; the best one."""
     t0 = time.monotonic()
     best = greedy(inst)
@@ -577,19 +601,17 @@ def grasp(
     runs = 0
     while time.monotonic() < deadline:
         runs += 1
-        kw = {
-            "noise": rng.choice((0.1, 0.3, 0.6)),
-            "window": int(rng.choice((0.0, 0.0, 0.5, 1.0, 2.0)) * avg),
-            "penalty": rng.choice((0.0, 0.0, 0.5, 1.0)),
-        }
+        noise = rng.choice((0.1, 0.3, 0.6))
+        window = int(rng.choice((0.0, 0.0, 0.5, 1.0, 2.0)) * avg)
+        penalty = rng.choice((0.0, 0.0, 0.5, 1.0))
         if runs % 3 == 0:
-            s = greedy_exact(inst, rng, **kw)
+            s = greedy_exact(inst, rng, noise, window=window, penalty=penalty)
             if s is not None and (best_exact is None or s.makespan < best_exact.makespan):
                 best_exact = s
                 if tracker is not None:
                     tracker.solution(seconds(s.makespan))
         else:
-            s = greedy(inst, rng, **kw)
+            s = greedy(inst, rng, noise, window, penalty)
             if s is not None and s.makespan < best_allow.makespan:
                 best_allow = s
                 if tracker is not None:

@@ -57,11 +57,11 @@ class Instance:
             sources.setdefault(u.equipment_type, set()).add(u.cell)
         for e, v in speeds.items():
             src = set(cluster) | set(frozen_cells) | sources[e] | {problem.resource_area}
-            unit_delta[e] = max(problem.travel_ticks(v, a, b) for a in src for b in cluster)
+            unit_delta[e] = max(problem.travel_ticks(a, b, v) for a in src for b in cluster)
         places = set(cluster) | set(frozen_cells) | {t.cell for t in problem.transporters}
         if problem.transporters:
             vt = min(t.speed_m_s for t in problem.transporters)
-            tdelta = max(problem.travel_ticks(vt, a, b) for a in places for b in places)
+            tdelta = max(problem.travel_ticks(a, b, vt) for a in places for b in places)
             dmax = problem.rows + problem.cols
             tt = [ticks(d * problem.cell_size_m / vt) for d in range(dmax + 1)]
         else:
@@ -97,7 +97,6 @@ class Station:
     setup: int
     dissolve: int
     frozen_id: str | None = None
-    units: tuple[str, ...] = ()  # only known for frozen stations before realisation
 
 
 @dataclass

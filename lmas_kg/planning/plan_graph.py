@@ -85,7 +85,9 @@ def _schedule_triples(schedule: Schedule) -> Iterator[ox.Triple]:
     yield from _move_triples(sched, schedule.equipment_moves)
 
 
-def _timeline_entry(sched: ox.NamedNode, resource: ox.NamedNode, activity: ox.NamedNode):
+def _timeline_entry(
+    sched: ox.NamedNode, resource: ox.NamedNode, activity: ox.NamedNode
+) -> Iterator[ox.Triple]:
     timeline = ox.NamedNode(resource.value + "/timeline")
     yield ox.Triple(sched, _h("hasTimeline"), timeline)
     yield ox.Triple(timeline, _RDF_TYPE, _h("ResourceTimeline"))
@@ -177,9 +179,21 @@ def _num(row: Row, name: str) -> float | None:
     return None if text is None else float(text)
 
 
+def _text(row: Row, name: str) -> str:
+    """A value its query binds in every row (not OPTIONAL)."""
+    text = _value(row, name)
+    if text is None:
+        raise KeyError(f"the plan graph's query bound no {name!r}")
+    return text
+
+
+def _number(row: Row, name: str) -> float:
+    return float(_text(row, name))
+
+
 def _cell_of(row: Row, prefix: str = "") -> Cell:
     r, c = (f"{prefix}Row", f"{prefix}Col") if prefix else ("row", "col")
-    return (int(_value(row, r)), int(_value(row, c)))
+    return (int(_text(row, r)), int(_text(row, c)))
 
 
 def read_schedule(store: KnowledgeStore) -> Schedule | None:
@@ -190,50 +204,50 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
     h = header[0]
     extra = _value(h, "extra")
     return Schedule(
-        case=_value(h, "case"),
-        status=_value(h, "status"),
-        objective=_value(h, "objective"),
+        case=_text(h, "case"),
+        status=_text(h, "status"),
+        objective=_text(h, "objective"),
         makespan_s=_num(h, "makespan"),
         lower_bound_s=_num(h, "bound"),
         gap=_num(h, "gap"),
-        solve_time_s=_num(h, "solveTime"),
+        solve_time_s=_number(h, "solveTime"),
         solver={
-            key: _value(h, var)
+            key: value
             for key, var in (("name", "solverName"), ("version", "solverVersion"))
-            if _value(h, var) is not None
+            if (value := _value(h, var)) is not None
         },
         stations=[_station(r) for r in store.select(query("planning/planned_stations.rq"))],
         operations=[
             PlannedOperation(
-                id=_value(r, "id"),
-                assembly=_value(r, "assembly"),
-                order=_value(r, "order"),
-                operation_type=_value(r, "type"),
-                station=_value(r, "station"),
-                start_s=_num(r, "start"),
-                end_s=_num(r, "end"),
+                id=_text(r, "id"),
+                assembly=_text(r, "assembly"),
+                order=_text(r, "order"),
+                operation_type=_text(r, "type"),
+                station=_text(r, "station"),
+                start_s=_number(r, "start"),
+                end_s=_number(r, "end"),
             )
             for r in store.select(query("planning/planned_operations.rq"))
         ],
         transports=[
             PlannedTransport(
-                assembly=_value(r, "assembly"),
-                transporter=_value(r, "transporter"),
+                assembly=_text(r, "assembly"),
+                transporter=_text(r, "transporter"),
                 from_cell=_cell_of(r, "from"),
                 to_cell=_cell_of(r, "to"),
-                start_s=_num(r, "start"),
-                end_s=_num(r, "end"),
+                start_s=_number(r, "start"),
+                end_s=_number(r, "end"),
             )
             for r in store.select(query("planning/planned_transports.rq"))
         ],
         equipment_moves=[
             PlannedMove(
-                equipment=_value(r, "equipment"),
-                station=_value(r, "station"),
+                equipment=_text(r, "equipment"),
+                station=_text(r, "station"),
                 from_cell=_cell_of(r, "from"),
                 to_cell=_cell_of(r, "to"),
-                start_s=_num(r, "start"),
-                end_s=_num(r, "end"),
+                start_s=_number(r, "start"),
+                end_s=_number(r, "end"),
             )
             for r in store.select(query("planning/planned_moves.rq"))
         ],
@@ -245,12 +259,12 @@ def _station(row: Row) -> PlannedStation:
     units = _value(row, "units") or ""
     extra = _value(row, "extra")
     return PlannedStation(
-        id=_value(row, "id"),
-        station_type=_value(row, "type"),
+        id=_text(row, "id"),
+        station_type=_text(row, "type"),
         cell=_cell_of(row),
         equipment=sorted(units.split()),
-        setup_start_s=_num(row, "setupStart"),
-        ready_s=_num(row, "ready"),
-        dissolve_s=_num(row, "dissolve"),
+        setup_start_s=_number(row, "setupStart"),
+        ready_s=_number(row, "ready"),
+        dissolve_s=_number(row, "dissolve"),
         extra=json.loads(extra) if extra else {},
     )

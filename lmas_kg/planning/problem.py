@@ -1,7 +1,7 @@
 """The planning problem in the domain's terms: what every engine (CP-SAT, bounds, MILP) reads.
 
 Built from a `Case` (the knowledge graph is read back into a Case by
-`lmas_kg.knowledge.mapping.read_case`), optionally with a `PlanningState` for planning
+`lmas_kg.knowledge.loading.read_case`), optionally with a `PlanningState` for planning
 from the middle of an execution (REORGANIZATION). Everything here is plain data plus
 small helpers; no solver is imported.
 
@@ -12,17 +12,23 @@ Conventions
 - Spare equipment types (`spare_for`) never build stations here (SA03): they are only
   used by LOCAL_FIX in the execution layer.
 - Transporters (kind `transporter`) carry sub-assemblies and never build stations (SA02).
+
+One piece (over 500 lines): it is the one vocabulary every engine reads, and the state
+(`PlanningState.from_schedule` and its helpers) is built from the same frozen records
+that `PlanningProblem` turns into release times and kept stations.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 from lmas_kg.knowledge.case import Case, Cell
-from lmas_kg.planning.schedule import PlannedStation, Schedule
+from lmas_kg.planning.geometry import as_cell, cells_apart, travel_s
+from lmas_kg.planning.schedule import PlannedOperation, PlannedStation, Schedule
 
 TICKS_PER_S = 10  # engines work in 0.1 s ticks
 
@@ -107,7 +113,7 @@ class Assembly:
                 out[a].add(o)
         return {k: frozenset(v) for k, v in out.items()}
 
-    def topological_order(self, key=None) -> list[str]:
+    def topological_order(self, key: Callable[[str], Any] | None = None) -> list[str]:
         """A topological order (Kahn), ties broken by `key` (default: file order)."""
         index = {o: i for i, o in enumerate(self.operations)}
         key = key or index.__getitem__
@@ -270,7 +276,7 @@ def _frozen_operations(
 ) -> tuple[dict[str, FrozenOperation], dict[str, tuple[Cell, float, str]]]:
     """The operations `from_schedule` freezes, and the stranded assemblies."""
     by_id = {s.id: s for s in schedule.stations}
-    ops_by_asm: dict[str, list] = {}
+    ops_by_asm: dict[str, list[PlannedOperation]] = {}
     for o in schedule.operations:
         ops_by_asm.setdefault(o.assembly, []).append(o)
     frozen: dict[str, FrozenOperation] = {}
@@ -288,7 +294,7 @@ def _frozen_operations(
         if nxt is None or nxt.id in frozen:
             continue
         if failed & set(by_id[nxt.station].equipment):
-            stranded[asm] = (tuple(last.to_cell), last.end_s, last.transporter)
+            stranded[asm] = (as_cell(last.to_cell), last.end_s, last.transporter)
         else:
             frozen[nxt.id] = FrozenOperation(nxt.id, nxt.station, nxt.start_s, nxt.end_s)
     return frozen, stranded
@@ -321,7 +327,7 @@ def _kept_stations(
         stations[s.id] = FrozenStation(
             s.id,
             s.station_type,
-            tuple(s.cell),
+            as_cell(s.cell),
             tuple(s.equipment),
             s.setup_start_s,
             s.ready_s,
@@ -346,7 +352,7 @@ def _abandoned(
     there = max(now_s, *(m.end_s for m in begun))
     units = tuple(dict.fromkeys(m.equipment for m in begun))
     return FrozenStation(
-        s.id, s.station_type, tuple(s.cell), units, there, there, there,
+        s.id, s.station_type, as_cell(s.cell), units, there, there, there,
         accepts_new_work=False, abandoned=(now_s, tuple(sorted(failed & set(s.equipment)))),
     )  # fmt: skip
 
@@ -354,7 +360,7 @@ def _abandoned(
 def _abandoned_before(s: PlannedStation) -> FrozenStation:
     note = s.extra["abandoned"]
     return FrozenStation(
-        s.id, s.station_type, tuple(s.cell), tuple(s.equipment), s.setup_start_s, s.ready_s,
+        s.id, s.station_type, as_cell(s.cell), tuple(s.equipment), s.setup_start_s, s.ready_s,
         s.dissolve_s, accepts_new_work=False,
         abandoned=(float(note["at_s"]), tuple(note["failed_units"])),
     )  # fmt: skip
@@ -368,8 +374,9 @@ def _free_positions(
     for u in case.equipment:
         last: tuple[Cell, float] | None = None
         for s in stations.values():
-            later = s.dissolve_s is not None and (last is None or s.dissolve_s > last[1])
-            if u.id in s.equipment and later:
+            if s.dissolve_s is None or u.id not in s.equipment:
+                continue
+            if last is None or s.dissolve_s > last[1]:
                 last = (s.cell, s.dissolve_s)
         if last is not None:
             positions[u.id] = last
@@ -377,7 +384,7 @@ def _free_positions(
         if t.start_s < now_s:
             prev = positions.get(t.transporter)
             if prev is None or t.end_s > prev[1]:
-                positions[t.transporter] = (tuple(t.to_cell), t.end_s)
+                positions[t.transporter] = (as_cell(t.to_cell), t.end_s)
     return positions
 
 
@@ -527,16 +534,17 @@ class PlanningProblem:
 
     # ------------------------------------------------------------------ geometry
     def cells_apart(self, a: Cell, b: Cell) -> int:
-        return abs(a[0] - b[0]) + abs(a[1] - b[1])
+        return cells_apart(a, b)
 
     def distance_m(self, a: Cell, b: Cell) -> float:
-        return self.cells_apart(a, b) * self.cell_size_m
+        return cells_apart(a, b) * self.cell_size_m
 
-    def travel_s(self, speed_m_s: float, a: Cell, b: Cell) -> float:
-        return self.distance_m(a, b) / speed_m_s
+    def travel_s(self, a: Cell, b: Cell, speed_m_s: float) -> float:
+        """Seconds from `a` to `b` at `speed_m_s` (`geometry.travel_s` on this floor)."""
+        return travel_s(a, b, speed_m_s, self.cell_size_m)
 
-    def travel_ticks(self, speed_m_s: float, a: Cell, b: Cell) -> int:
-        return ticks(self.travel_s(speed_m_s, a, b))
+    def travel_ticks(self, a: Cell, b: Cell, speed_m_s: float) -> int:
+        return ticks(self.travel_s(a, b, speed_m_s))
 
     def cells_by_nearness(self, origin: Cell | None = None) -> list[Cell]:
         """Allowed station cells, nearest to `origin` (default the resource area) first."""
@@ -569,8 +577,6 @@ class PlanningProblem:
                 )
         if not self.allowed_cells:
             reasons.append("the shop floor has no cell where a station may be formed")
-        if self.open_operations and not self.transporters and len(self.allowed_cells) > 0:
-            pass  # without transporters every assembly must stay on one cell: handled by engines
         # deduplicate (many instances of one type)
         seen: set[str] = set()
         out = []

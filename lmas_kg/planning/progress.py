@@ -25,16 +25,6 @@ class Progress:
             return None
         return max(0.0, (self.incumbent_s - self.bound_s) / self.incumbent_s)
 
-    def line(self) -> str:
-        """One human-readable status line, e.g. for a terminal's carriage-return display."""
-        inc = "-" if self.incumbent_s is None else f"{self.incumbent_s:.1f} s"
-        bnd = "-" if self.bound_s is None else f"{self.bound_s:.1f} s"
-        gap = "-" if self.gap is None else f"{100 * self.gap:.2f} %"
-        return (
-            f"[{self.elapsed_s:7.1f} s] {self.phase:<12} makespan {inc:>12}  "
-            f"bound {bnd:>12}  gap {gap:>8}  ({self.solutions} solutions)"
-        )
-
 
 ProgressCallback = Callable[[Progress], None]
 
@@ -84,11 +74,3 @@ class ProgressTracker:
     def _emit(self) -> None:
         if self.callback is not None:
             self.callback(self.snapshot())
-
-
-def print_progress(progress: Progress) -> None:
-    """A ready-made callback: one live line on stderr."""
-    import sys
-
-    sys.stderr.write("\r" + progress.line())
-    sys.stderr.flush()

@@ -11,7 +11,7 @@ import itertools
 from dataclasses import dataclass, field
 
 from lmas_kg.knowledge.case import Cell
-from lmas_kg.planning.instance import Instance, Solution, Station
+from lmas_kg.planning.instance import Instance, Solution
 from lmas_kg.planning.problem import seconds, ticks
 from lmas_kg.planning.schedule import (
     PlannedMove,
@@ -32,7 +32,6 @@ class Realised:
 def realise(
     inst: Instance,
     sol: Solution,
-    status: str = "feasible",
     unit_sequences: dict[str, list[int]] | None = None,
 ) -> Realised:
     """Concrete units, transporters, moves and transports for a solution; exact times.
@@ -52,9 +51,9 @@ def realise(
         if o in prob.frozen:
             op_end[o] = prob.frozen[o].end_s
         else:
-            op_end[o] = seconds(sol.op_start[o]) + prob.operation_by_id[o].time_on(
-                sol.stations[i].kind
-            )
+            p = prob.operation_by_id[o].time_on(sol.stations[i].kind)
+            assert p is not None, f"{o} is on a station type that cannot do it"
+            op_end[o] = seconds(sol.op_start[o]) + p
         real_end[i] = max(real_end.get(i, -1.0), op_end[o])
     dissolve_s: dict[int, float] = {}
     for i, st in enumerate(sol.stations):
@@ -113,12 +112,12 @@ def realise(
         moves = [*state.history.equipment_moves, *moves]
     # ----- operations
     planned_ops = []
-    for o in prob.operations:
-        i = sol.op_station[o.id]
-        start = prob.frozen[o.id].start_s if o.id in prob.frozen else seconds(sol.op_start[o.id])
+    for op in prob.operations:
+        i = sol.op_station[op.id]
+        start = prob.frozen[op.id].start_s if op.id in prob.frozen else seconds(sol.op_start[op.id])
         planned_ops.append(
             PlannedOperation(
-                o.id, o.assembly, o.order, o.operation_type, ids[i], start, op_end[o.id]
+                op.id, op.assembly, op.order, op.operation_type, ids[i], start, op_end[op.id]
             )
         )
     # ----- transports
@@ -149,7 +148,7 @@ def realise(
         free = [
             t
             for t in tr_pos
-            if tr_free[t] + prob.travel_s(tr_speed[t], tr_pos[t], cx) <= start + 1e-9
+            if tr_free[t] + prob.travel_s(tr_pos[t], cx, tr_speed[t]) <= start + 1e-9
         ]
         if given is not None and y in given:
             free = [t for t in free if t == given[y]]
@@ -157,14 +156,14 @@ def realise(
             raise RuntimeError(f"no free transporter for {asm} at {start} s")
         t = min(free, key=lambda t: (prob.cells_apart(tr_pos[t], cx), tr_free[t], t))
         used_by[y] = t
-        end = start + prob.travel_s(tr_speed[t], cx, cy)
+        end = start + prob.travel_s(cx, cy, tr_speed[t])
         transports.append(PlannedTransport(asm, t, cx, cy, start, end))
         tr_pos[t] = cy
         tr_free[t] = end
     makespan = max((op.end_s for op in planned_ops), default=0.0)
     sched = Schedule(
         case=prob.name,
-        status=status,
+        status="feasible",
         makespan_s=round(makespan, 6),
         lower_bound_s=None,
         gap=None,
@@ -178,7 +177,10 @@ def realise(
     return Realised(sched, unit_seq, used_by)
 
 
-def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
+def _colour_units(
+    inst: Instance, sol: Solution, dissolve_s: dict[int, float]
+) -> tuple[dict[int, list[str]], list[PlannedMove], dict[str, list[int]]]:
+    """Units by interval colouring: each station takes the nearest free units (§4)."""
     prob = inst.problem
     fstations = prob.state.stations
     unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
@@ -212,7 +214,7 @@ def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
                 for u in unit_pos
                 if unit_type[u] == e
                 and u not in chosen
-                and unit_free[u] + prob.travel_s(unit_speed[u], unit_pos[u], st.cell)
+                and unit_free[u] + prob.travel_s(unit_pos[u], st.cell, unit_speed[u])
                 <= setup_s + 1e-9
             ]
             if len(cands) < n:
@@ -220,7 +222,7 @@ def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
             cands.sort(key=lambda u: (prob.cells_apart(unit_pos[u], st.cell), unit_free[u], u))
             chosen.extend(cands[:n])
         for u in chosen:
-            travel = prob.travel_s(unit_speed[u], unit_pos[u], st.cell)
+            travel = prob.travel_s(unit_pos[u], st.cell, unit_speed[u])
             start = setup_s - travel
             moves.append(PlannedMove(u, f"#{i}", unit_pos[u], st.cell, start, setup_s))
             unit_pos[u] = st.cell
@@ -232,7 +234,8 @@ def _colour_units(inst: Instance, sol: Solution, dissolve_s: dict[int, float]):
 
 def _follow_units(
     inst: Instance, sol: Solution, dissolve_s: dict[int, float], seqs: dict[str, list[int]]
-):
+) -> tuple[dict[int, list[str]], list[PlannedMove]]:
+    """Units along given station sequences (exact travel); RuntimeError if one is late."""
     prob = inst.problem
     fstations = prob.state.stations
     station_units: dict[int, list[str]] = {i: [] for i in range(len(sol.stations))}
@@ -247,19 +250,13 @@ def _follow_units(
             st = sol.stations[i]
             if st.frozen_id is None:
                 setup_s = seconds(st.setup)
-                travel = prob.travel_s(u.speed_m_s, pos, st.cell)
+                travel = prob.travel_s(pos, st.cell, u.speed_m_s)
                 if setup_s - travel < free - 1e-9:
                     raise RuntimeError(f"{u_id} cannot reach station #{i} in time")
                 moves.append(PlannedMove(u_id, f"#{i}", pos, st.cell, setup_s - travel, setup_s))
                 station_units[i].append(u_id)
             pos, free = st.cell, dissolve_s[i]
     return station_units, moves
-
-
-def fstations_ready(fstations, st: Station) -> float:
-    if st.frozen_id is None:
-        return 0.0
-    return fstations[st.frozen_id].ready_s
 
 
 def realise_fixed(inst: Instance, sol: Solution, unit_seq: dict[str, list[int]]) -> Schedule | None:

@@ -1,4 +1,4 @@
-"""The planner's answer as domain objects, and its JSON form (../shared/spec/planning.md).
+"""The planner's answer as domain objects, and its JSON form (docs/planning.md).
 
 One schedule is stored in the plan graph and served as JSON; this module is the single
 place that knows the JSON's shape.
@@ -130,7 +130,7 @@ _STATION_KEYS = {
 
 def _station_json(s: PlannedStation) -> dict[str, Any]:
     out = asdict(s)
-    extra = out.pop("extra")
+    extra: dict[str, Any] = out.pop("extra")
     out["cell"] = list(s.cell)
     return out | extra
 

@@ -71,7 +71,7 @@ def plan(
             solver=solver,
             extra={"reasons": reasons},
         )
-    found: dict[str, object] = {}
+    found: dict[str, tuple[float, dict[str, float]]] = {}  # "bounds": (value, sources)
 
     def bounds_now() -> None:
         lb_, sources_ = lower_bound_s(
@@ -79,7 +79,7 @@ def plan(
             time_limit_s=max(1.0, min(15.0, 0.2 * time_limit_s)),
             incumbent_s=tracker.incumbent_s,
         )
-        found["lb"], found["sources"] = lb_, sources_
+        found["bounds"] = (lb_, sources_)
         tracker.bound(lb_, "bounds")
 
     budget = max(0.5, time_limit_s - (time.monotonic() - t0))
@@ -91,9 +91,9 @@ def plan(
         seed=seed,
         after_first=bounds_now,
     )
-    if "lb" not in found:
+    if "bounds" not in found:
         bounds_now()
-    lb, sources = float(found["lb"]), dict(found["sources"])
+    lb, sources = float(found["bounds"][0]), dict(found["bounds"][1])
     if result.bound_ticks:
         # the exact model's own bound (small cases, whole-tick durations): a true bound
         sources["exact-cpsat"] = seconds(result.bound_ticks)
@@ -113,6 +113,7 @@ def plan(
         )
     sched = result.schedule
     makespan = sched.makespan_s
+    assert makespan is not None, "a search result's schedule holds every operation"
     lb = min(lb, makespan)  # a bound above a valid schedule would be a bug in a bound
     gap = 0.0 if makespan <= 0 else max(0.0, (makespan - lb) / makespan)
     sched.status = "optimal" if gap <= 1e-9 else "feasible"

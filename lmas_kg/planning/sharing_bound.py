@@ -34,13 +34,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import highspy
 import numpy as np
 
-if TYPE_CHECKING:
-    from lmas_kg.planning.bounds import _Bounds
+from lmas_kg.planning.bound_facts import BoundFacts
 
 # a refutation needs the LP's least slot time to exceed the budget by more than this
 # (seconds plus a share of the budget: room for the LP solver's tolerances)
@@ -64,7 +62,7 @@ class _Node:
 
 
 def station_sharing_bound(
-    b: _Bounds, floor_s: float, ceiling_s: float, time_limit_s: float
+    b: BoundFacts, floor_s: float, ceiling_s: float, time_limit_s: float
 ) -> float:
     """The largest makespan in [floor_s, ceiling_s] the sharing LP refutes (else floor_s)."""
     if not b.state.is_empty or not b.open_ops or b.slots <= 0 or ceiling_s <= floor_s:
@@ -107,7 +105,7 @@ class _Graph:
 
 
 class _SharingLP:
-    def __init__(self, b: _Bounds, deadline: float) -> None:
+    def __init__(self, b: BoundFacts, deadline: float) -> None:
         self.b = b
         self.deadline = deadline
         ht = b.heads_tails()
@@ -274,7 +272,8 @@ class _SharingLP:
             while head in pred and pred[head] not in walked:  # back to the chain's head
                 head = pred[head]
                 walked.add(head)
-            members, v = [], head
+            members: list[int] = []
+            v: int | None = head
             while v is not None and v not in seen:
                 seen.add(v)
                 members.append(v)

@@ -6,126 +6,56 @@ DAG (any topological order), exact transport times between the chosen cells, equ
 types as cumulative resources over the slots' lifetimes widened by the travel allowance,
 transporters likewise, one station per cell at a time, order release times; objective
 makespan. With `exact=True` (small cases) units and transporters are routed explicitly
-instead of by allowances.
+instead of by allowances; with `exact_units` (exact-travel tightening, §5) each unit
+follows a given sequence of slots.
+
+`PlanningModel` stays one class (and this module one piece, over 500 lines): its constraint
+groups (one method each, named as in docs/planning.md), the hint, and the extraction of a
+solution all read the same variables, and the groups must be added in one fixed order so
+that CP-SAT gets an identical model, and a fixed seed gives identical plans.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-import threading
-import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ortools.sat.python import cp_model
 
 from lmas_kg.knowledge.case import Cell
+from lmas_kg.planning.cp_solve import run_cp_sat
 from lmas_kg.planning.instance import Instance, Solution, Station
-from lmas_kg.planning.problem import TICKS_PER_S, Unit, seconds, ticks
+from lmas_kg.planning.problem import Assembly, Operation, Unit, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
+from lmas_kg.planning.slot_pool import Slot
+
+# a linear term of the model: a variable, an expression or a constant
+Expr = cp_model.LinearExpr | int
+# an operation's possible predecessors on its assembly's circuit, with the arc literal
+# (None: the operation comes first)
+_Incoming = list[tuple[str | None, cp_model.IntVar]]
 
 
-@dataclass
-class Slot:
-    index: int
-    kind: str
-    cells: tuple[Cell, ...]
-    frozen_id: str | None = None
+class _Inbound(NamedTuple):
+    """The exact model's inbound transport of an operation."""
 
-
-def candidate_kinds(inst: Instance, hint: Solution | None, top: int) -> dict[str, set[str]]:
-    """Per open operation: its `top` fastest station types, plus the one the hint uses."""
-    out: dict[str, set[str]] = {}
-    for o in inst.problem.open_operations:
-        ranked = sorted(inst.p[o.id], key=lambda k: (inst.p[o.id][k], k))
-        keep = set(ranked[:top])
-        if hint is not None and o.id in hint.op_station:
-            keep.add(hint.stations[hint.op_station[o.id]].kind)
-        out[o.id] = keep
-    return out
-
-
-def slot_pool(
-    inst: Instance,
-    hint: Solution | None,
-    extra_per_kind: int = 1,
-    kinds_for: dict[str, set[str]] | None = None,
-) -> list[Slot]:
-    """Candidate station instances: every standing/past station, then per station type as
-    many as the hint uses plus `extra_per_kind` (bounded by how many could coexist)."""
-    prob = inst.problem
-    slots: list[Slot] = []
-    for fs in prob.state.stations.values():
-        slots.append(Slot(len(slots), fs.station_type, (fs.cell,), fs.id))
-    used: dict[str, int] = {}
-    if hint is not None:
-        for s in hint.stations:
-            if s.frozen_id is None:
-                used[s.kind] = used.get(s.kind, 0) + 1
-    demand: dict[str, int] = {}
-    for o in prob.open_operations:
-        for k in inst.p[o.id]:
-            if kinds_for is None or k in kinds_for[o.id]:
-                demand[k] = demand.get(k, 0) + 1
-    for kind in prob.buildable_kinds:
-        if kind.id not in demand:
-            continue
-        fit = min((inst.capacity.get(e, 0) // n for e, n in kind.needs), default=inst.concurrency)
-        n = used.get(kind.id, 0) + extra_per_kind
-        n = max(used.get(kind.id, 0), min(n, demand[kind.id], max(fit, 1) + 2))
-        for _ in range(n):
-            slots.append(Slot(len(slots), kind.id, tuple(inst.cluster)))
-    return slots
-
-
-def map_hint(inst: Instance, slots: list[Slot], sol: Solution) -> dict[int, int] | None:
-    """Station index in `sol` -> slot index (same type, in order of setup)."""
-    by_kind: dict[str, list[int]] = {}
-    for s in slots:
-        if s.frozen_id is None:
-            by_kind.setdefault(s.kind, []).append(s.index)
-    frozen_slot = {s.frozen_id: s.index for s in slots if s.frozen_id is not None}
-    out: dict[int, int] = {}
-    order = sorted(range(len(sol.stations)), key=lambda i: (sol.stations[i].setup, i))
-    taken: dict[str, int] = {}
-    for i in order:
-        st = sol.stations[i]
-        if st.frozen_id is not None:
-            out[i] = frozen_slot[st.frozen_id]
-            continue
-        lst = by_kind.get(st.kind, [])
-        j = taken.get(st.kind, 0)
-        if j >= len(lst) or st.cell not in inst.cluster:
-            return None
-        out[i] = lst[j]
-        taken[st.kind] = j + 1
-    return out
-
-
-class _Callback(cp_model.CpSolverSolutionCallback):
-    def __init__(self, tracker: ProgressTracker | None, offset_s: float = 0.0):
-        super().__init__()
-        self.tracker = tracker
-        self.times: list[tuple[float, int]] = []
-        self.offset_s = offset_s
-        self.last_improvement: float | None = None
-
-    def on_solution_callback(self) -> None:
-        obj = int(self.ObjectiveValue())
-        if not self.times or obj < self.times[-1][1]:
-            self.last_improvement = time.monotonic()
-        self.times.append((self.WallTime(), obj))
-        if self.tracker is not None:
-            self.tracker.solution(seconds(obj))
+    start: cp_model.IntVar
+    end: cp_model.IntVar
+    moved: cp_model.IntVar
+    pickup_row: cp_model.IntVar
+    pickup_col: cp_model.IntVar
 
 
 @dataclass
 class CpResult:
+    """A solve of the model: its plan (None without one), status, bound and wall time."""
+
     solution: Solution | None
     status: str  # OPTIMAL | FEASIBLE | INFEASIBLE | UNKNOWN | MODEL_INVALID
     bound: int
     wall_s: float
-    solutions: list[tuple[float, int]]
 
 
 class PlanningModel:
@@ -139,7 +69,7 @@ class PlanningModel:
         exact_units: dict[str, list[int]] | None = None,
         exact: bool = False,
         kinds_for: dict[str, set[str]] | None = None,
-    ):
+    ) -> None:
         self.inst = inst
         # candidate station types per operation (None: every capable type)
         self.kinds_for = kinds_for
@@ -152,330 +82,196 @@ class PlanningModel:
         if exact and (inst.problem.state.stations or inst.problem.frozen):
             raise ValueError("the exact model plans from scratch only")
         self.m = cp_model.CpModel()
-        self._build()
-
-    # ..................................................................... build
-    def _build(self) -> None:
-        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
-        frozen = prob.frozen
-        fstations = prob.state.stations
-        cells_all = sorted(
-            set(inst.cluster)
-            | {fs.cell for fs in fstations.values()}
-            | {c for s in self.slots for c in s.cells}
-        )
+        # slots
         self.frozen_setup: dict[int, int] = {}
         self.present: dict[int, cp_model.IntVar] = {}
         self.zcell: dict[tuple[int, Cell], cp_model.IntVar] = {}
         self.setup_v: dict[int, cp_model.IntVar] = {}
         self.dissolve_v: dict[int, cp_model.IntVar] = {}
-        self.row: dict[int, cp_model.LinearExpr] = {}
-        self.col: dict[int, cp_model.LinearExpr] = {}
-        cell_intervals: dict[Cell, list] = {c: [] for c in cells_all}
+        self.row: dict[int, Expr] = {}
+        self.col: dict[int, Expr] = {}
+        # equipment (exact model): unit j in slot s
+        self.unit_lit: dict[tuple[int, str], cp_model.IntVar] = {}
+        # operations
+        self.start: dict[str, cp_model.IntVar] = {}
+        self.end: dict[str, cp_model.IntVar] = {}
+        self.assign: dict[tuple[str, int], cp_model.IntVar] = {}
+        self.op_row: dict[str, cp_model.IntVar] = {}
+        self.op_col: dict[str, cp_model.IntVar] = {}
+        self.master: dict[str, cp_model.IntervalVar] = {}
+        # assemblies and transports
+        self.arcs: dict[tuple[str, str, str], cp_model.IntVar] = {}
+        self.tinfo: dict[str, _Inbound] = {}
+        self.tstart: dict[str, cp_model.IntVar] = {}
+        self.moved: dict[str, cp_model.IntVar] = {}
+        self.tr_lit: dict[tuple[str, str], cp_model.IntVar] = {}
+        self._transport_intervals: list[cp_model.IntervalVar] = []
+        self._transport_demands: list[int] = []
+        self._hinted: set[int] = set()
+        self._build()
+
+    # ..................................................................... build
+    def _build(self) -> None:
+        """The constraint groups of docs/planning.md §3 (§0 for `exact`), in this order."""
+        self._add_slots()
+        self._add_symmetry()
+        self._add_equipment()
+        self._add_operations()
+        self._add_assemblies()
+        self._add_transporters()
+        self._add_objective()
+
+    # ............................................................ slots
+    def _add_slots(self) -> None:
+        """Slot: presence, cell, setup start and dissolve; one station per cell at a time."""
+        inst, fstations = self.inst, self.inst.problem.state.stations
+        cells_all = sorted(
+            set(inst.cluster)
+            | {fs.cell for fs in fstations.values()}
+            | {c for s in self.slots for c in s.cells}
+        )
+        cell_intervals: dict[Cell, list[cp_model.IntervalVar]] = {c: [] for c in cells_all}
         for s in self.slots:
-            setup_t = inst.setup[s.kind]
             if s.frozen_id is not None:
-                fs = fstations[s.frozen_id]
-                pres = m.NewConstant(1)
-                st_int = ticks(fs.setup_start_s, up=False)
-                st = m.NewConstant(st_int)
-                self.frozen_setup[s.index] = st_int
-                if fs.dissolve_s is not None:
-                    dis = m.NewConstant(ticks(fs.dissolve_s))
-                else:
-                    lo = max(
-                        [inst.now, ticks(fs.ready_s)]
-                        + [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
-                    )
-                    dis = m.NewIntVar(lo, max(lo, H), f"dis{s.index}")
-                    if not fs.accepts_new_work:
-                        m.Add(dis == lo)
-                self.row[s.index] = fs.cell[0]
-                self.col[s.index] = fs.cell[1]
-                z = m.NewConstant(1)
-                self.zcell[(s.index, fs.cell)] = z
-                iv = m.NewIntervalVar(st_int, dis - st_int, dis, f"cell{s.index}")
-                cell_intervals[fs.cell].append(iv)
+                self._add_kept_slot(s, cell_intervals)
             else:
-                pres = m.NewBoolVar(f"p{s.index}")
-                st = m.NewIntVar(inst.now, H, f"st{s.index}")
-                dis = m.NewIntVar(inst.now, H, f"dis{s.index}")
-                m.Add(dis >= st + setup_t).OnlyEnforceIf(pres)
-                if self.exact_units is None and not self.exact:
-                    lead = max(
-                        (inst.unit_delta[e] for e, _ in prob.kind_by_id[s.kind].needs),
-                        default=0,
-                    )
-                    m.Add(st >= inst.now + lead).OnlyEnforceIf(pres)
-                m.Add(st == inst.now).OnlyEnforceIf(pres.Not())
-                m.Add(dis == inst.now).OnlyEnforceIf(pres.Not())
-                zs = []
-                for c in s.cells:
-                    z = m.NewBoolVar(f"z{s.index}_{c[0]}_{c[1]}")
-                    self.zcell[(s.index, c)] = z
-                    zs.append(z)
-                    size = m.NewIntVar(0, H, "")
-                    iv = m.NewOptionalIntervalVar(st, size, dis, z, f"cell{s.index}_{c}")
-                    cell_intervals[c].append(iv)
-                m.Add(sum(zs) == pres)
-                self.row[s.index] = sum(self.zcell[(s.index, c)] * c[0] for c in s.cells)
-                self.col[s.index] = sum(self.zcell[(s.index, c)] * c[1] for c in s.cells)
-            self.present[s.index] = pres
-            self.setup_v[s.index] = st
-            self.dissolve_v[s.index] = dis
+                self._add_new_slot(s, cell_intervals)
         for ivs in cell_intervals.values():
             if len(ivs) > 1:
-                m.AddNoOverlap(ivs)
-        # symmetry: slots of one type are used in order and set up in order
+                self.m.add_no_overlap(ivs)
+
+    def _add_kept_slot(
+        self, s: Slot, cell_intervals: dict[Cell, list[cp_model.IntervalVar]]
+    ) -> None:
+        """A station of the state: formed where and when it was; dissolves when the plan says
+        (or at once after its running operation, when it takes no new work)."""
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        assert s.frozen_id is not None
+        fs = prob.state.stations[s.frozen_id]
+        pres = m.new_constant(1)
+        st_int = ticks(fs.setup_start_s, up=False)
+        st = m.new_constant(st_int)
+        self.frozen_setup[s.index] = st_int
+        if fs.dissolve_s is not None:
+            dis = m.new_constant(ticks(fs.dissolve_s))
+        else:
+            lo = max(
+                [inst.now, ticks(fs.ready_s)]
+                + [ticks(f.end_s) for f in prob.frozen.values() if f.station == fs.id]
+            )
+            dis = m.new_int_var(lo, max(lo, H), f"dis{s.index}")
+            if not fs.accepts_new_work:
+                m.add(dis == lo)
+        self.row[s.index] = fs.cell[0]
+        self.col[s.index] = fs.cell[1]
+        z = m.new_constant(1)
+        self.zcell[(s.index, fs.cell)] = z
+        iv = m.new_interval_var(st_int, dis - st_int, dis, f"cell{s.index}")
+        cell_intervals[fs.cell].append(iv)
+        self.present[s.index] = pres
+        self.setup_v[s.index] = st
+        self.dissolve_v[s.index] = dis
+
+    def _add_new_slot(
+        self, s: Slot, cell_intervals: dict[Cell, list[cp_model.IntervalVar]]
+    ) -> None:
+        """An optional station: `δ ≥ σ + setup`, `σ ≥ now + allowance` (its units must
+        arrive), one cell literal per candidate cell."""
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        setup_t = inst.setup[s.kind]
+        pres = m.new_bool_var(f"p{s.index}")
+        st = m.new_int_var(inst.now, H, f"st{s.index}")
+        dis = m.new_int_var(inst.now, H, f"dis{s.index}")
+        m.add(dis >= st + setup_t).only_enforce_if(pres)
+        if self.exact_units is None and not self.exact:
+            lead = max(
+                (inst.unit_delta[e] for e, _ in prob.kind_by_id[s.kind].needs),
+                default=0,
+            )
+            m.add(st >= inst.now + lead).only_enforce_if(pres)
+        m.add(st == inst.now).only_enforce_if(~pres)
+        m.add(dis == inst.now).only_enforce_if(~pres)
+        zs = []
+        for c in s.cells:
+            z = m.new_bool_var(f"z{s.index}_{c[0]}_{c[1]}")
+            self.zcell[(s.index, c)] = z
+            zs.append(z)
+            size = m.new_int_var(0, H, "")
+            iv = m.new_optional_interval_var(st, size, dis, z, f"cell{s.index}_{c}")
+            cell_intervals[c].append(iv)
+        m.add(sum(zs) == pres)
+        self.row[s.index] = sum(self.zcell[(s.index, c)] * c[0] for c in s.cells)
+        self.col[s.index] = sum(self.zcell[(s.index, c)] * c[1] for c in s.cells)
+        self.present[s.index] = pres
+        self.setup_v[s.index] = st
+        self.dissolve_v[s.index] = dis
+
+    def _add_symmetry(self) -> None:
+        """Symmetry: slots of one type are used in order and set up in order."""
+        m = self.m
         by_kind: dict[str, list[Slot]] = {}
         for s in self.slots:
             if s.frozen_id is None:
                 by_kind.setdefault(s.kind, []).append(s)
         for lst in by_kind.values():
             for a, b in itertools.pairwise(lst):
-                m.AddImplication(self.present[b.index], self.present[a.index])
-                m.Add(self.setup_v[a.index] <= self.setup_v[b.index]).OnlyEnforceIf(
+                m.add_implication(self.present[b.index], self.present[a.index])
+                m.add(self.setup_v[a.index] <= self.setup_v[b.index]).only_enforce_if(
                     self.present[b.index]
                 )
-        # ............................................................ equipment
-        self.unit_lit: dict[tuple[int, str], cp_model.IntVar] = {}
-        if self.exact:
-            self._build_exact_units()
-        elif self.exact_units is None:
-            for e, capacity in inst.capacity.items():
-                ivs, dem = [], []
-                for s in self.slots:
-                    if s.frozen_id is not None:
-                        fs = fstations[s.frozen_id]
-                        n = sum(
-                            1
-                            for u in fs.equipment
-                            if u in prob.unit_by_id and prob.unit_by_id[u].equipment_type == e
-                        )
-                        if n == 0:
-                            continue
-                        st, dis = self.frozen_setup[s.index], self.dissolve_v[s.index]
-                        ivs.append(m.NewIntervalVar(st, dis - st, dis, ""))
-                        dem.append(n)
-                        continue
-                    need = dict(prob.kind_by_id[s.kind].needs).get(e, 0)
-                    if need == 0:
-                        continue
-                    d = inst.unit_delta[e]
-                    st, dis = self.setup_v[s.index], self.dissolve_v[s.index]
-                    size = m.NewIntVar(0, H + d, "")
-                    ivs.append(
-                        m.NewOptionalIntervalVar(st - d, size, dis, self.present[s.index], "")
-                    )
-                    dem.append(need)
-                for u in prob.units_of_type(e):
-                    r = ticks(u.release_s)
-                    if r > inst.now and not self._held_until_release(u):
-                        ivs.append(m.NewIntervalVar(inst.now, r - inst.now, r, ""))
-                        dem.append(1)
-                if ivs and sum(dem) > capacity:
-                    m.AddCumulative(ivs, dem, capacity)
-        else:
-            # exact travel: each unit's sequence of slots is fixed
-            for u_id, seq in self.exact_units.items():
-                u = prob.unit_by_id[u_id]
-                prev_cell, prev_end = u.cell, ticks(u.release_s)
-                prev_slot = None
-                for si in seq:
-                    s = self.slots[si]
-                    st = self.setup_v[si]
-                    if s.frozen_id is None:
-                        # the slot's cell is fixed in this mode (one candidate)
-                        (c,) = s.cells
-                        tr = prob.travel_ticks(u.speed_m_s, prev_cell, c)
-                        if prev_slot is None:
-                            m.Add(st >= prev_end + tr)
-                        else:
-                            m.Add(st >= self.dissolve_v[prev_slot] + tr)
-                        prev_cell = c
-                    else:
-                        prev_cell = fstations[s.frozen_id].cell
-                    prev_slot = si
-        # ............................................................ operations
-        self.start: dict[str, cp_model.IntVar] = {}
-        self.end: dict[str, cp_model.LinearExpr] = {}
-        self.assign: dict[tuple[str, int], cp_model.IntVar] = {}
-        self.op_row: dict[str, cp_model.IntVar] = {}
-        self.op_col: dict[str, cp_model.IntVar] = {}
-        slot_intervals: dict[int, list] = {s.index: [] for s in self.slots}
-        slots_of_kind: dict[str, list[Slot]] = {}
-        for s in self.slots:
-            if s.frozen_id is None or (
-                fstations[s.frozen_id].accepts_new_work
-                and (fstations[s.frozen_id].dissolve_s is None)
-            ):
-                slots_of_kind.setdefault(s.kind, []).append(s)
-        frozen_slot = {s.frozen_id: s.index for s in self.slots if s.frozen_id is not None}
-        self.master: dict[str, cp_model.IntervalVar] = {}
-        for op in prob.operations:
-            if op.id in frozen:
-                f = frozen[op.id]
-                si = frozen_slot[f.station]
-                a, b = ticks(f.start_s, up=False), ticks(f.end_s)
-                stv = m.NewConstant(a)
-                self.start[op.id] = stv
-                self.end[op.id] = m.NewConstant(b)
-                y = m.NewConstant(1)
-                self.assign[(op.id, si)] = y
-                iv = m.NewIntervalVar(stv, b - a, b, "")
-                slot_intervals[si].append(iv)
-                self.master[op.id] = iv
-                self.op_row[op.id] = m.NewConstant(self.slots[si].cells[0][0])
-                self.op_col[op.id] = m.NewConstant(self.slots[si].cells[0][1])
-                continue
-            rel = max(inst.release[op.id], inst.now)
-            stv = m.NewIntVar(rel, H, f"s_{op.id}")
-            self.start[op.id] = stv
-            ys, durs = [], []
-            r = m.NewIntVar(0, prob.rows - 1, "")
-            c = m.NewIntVar(0, prob.cols - 1, "")
-            self.op_row[op.id], self.op_col[op.id] = r, c
-            for kind_id, p in inst.p[op.id].items():
-                if self.kinds_for is not None and kind_id not in self.kinds_for[op.id]:
-                    continue
-                for s in slots_of_kind.get(kind_id, []):
-                    y = m.NewBoolVar(f"y_{op.id}_{s.index}")
-                    self.assign[(op.id, s.index)] = y
-                    ys.append(y)
-                    durs.append(p)
-                    iv = m.NewOptionalFixedSizeIntervalVar(stv, p, y, "")
-                    slot_intervals[s.index].append(iv)
-                    m.AddImplication(y, self.present[s.index])
-                    m.Add(stv >= self.setup_v[s.index] + inst.setup[kind_id]).OnlyEnforceIf(y)
-                    m.Add(stv + p <= self.dissolve_v[s.index]).OnlyEnforceIf(y)
-                    m.Add(r == self.row[s.index]).OnlyEnforceIf(y)
-                    m.Add(c == self.col[s.index]).OnlyEnforceIf(y)
-            m.AddExactlyOne(ys)
-            lo, hi = min(durs), max(durs)
-            dur = m.NewIntVar(lo, hi, "")
-            m.Add(dur == sum(p * y for p, y in zip(durs, ys, strict=True)))
-            endv = m.NewIntVar(rel + lo, H, f"e_{op.id}")
-            m.Add(endv == stv + dur)
-            self.end[op.id] = endv
-            self.master[op.id] = m.NewIntervalVar(stv, dur, endv, "")
-        for s in self.slots:
-            ivs = slot_intervals[s.index]
-            if len(ivs) > 1:
-                m.AddNoOverlap(ivs)
-            if s.frozen_id is None:
-                ys = [y for (o, si), y in self.assign.items() if si == s.index]
-                if ys:
-                    m.Add(sum(ys) >= 1).OnlyEnforceIf(self.present[s.index])
-                else:
-                    m.Add(self.present[s.index] == 0)
-        # ............................................................ assemblies
-        self.arcs: dict[tuple[str, str, str], cp_model.IntVar] = {}
-        tr_ivs, tr_dem = [], []
-        self.tinfo: dict[str, tuple] = {}  # op -> (start, end, moved, pick-up row, col)
-        self.tstart: dict[str, cp_model.IntVar] = {}
-        self.moved: dict[str, cp_model.IntVar] = {}
-        tdelta = inst.transporter_delta
-        tt = inst.transport_ticks
-        linear_tt = all(tt[d] == d * tt[1] for d in range(len(tt))) if len(tt) > 1 else True
-        for a in prob.assemblies:
-            ops = list(a.operations)
-            m.AddNoOverlap([self.master[o] for o in ops])
-            for x, y in a.precedence:
-                m.Add(self.start[y] >= self.end[x])
-            node = {o: i + 1 for i, o in enumerate(ops)}
-            arcs = []
-            incoming: dict[str, list[tuple[str | None, cp_model.IntVar]]] = {o: [] for o in ops}
-            for o in ops:
-                if a.may_be_first(o):
-                    lit = m.NewBoolVar("")
-                    arcs.append((0, node[o], lit))
-                    incoming[o].append((None, lit))
-                    self.arcs[(a.id, "", o)] = lit
-                if a.may_be_last(o):
-                    lit = m.NewBoolVar("")
-                    arcs.append((node[o], 0, lit))
-                    self.arcs[(a.id, o, "")] = lit
-            for x in ops:
-                for y in ops:
-                    if a.may_follow_directly(x, y):
-                        lit = m.NewBoolVar("")
-                        arcs.append((node[x], node[y], lit))
-                        incoming[y].append((x, lit))
-                        self.arcs[(a.id, x, y)] = lit
-            m.AddCircuit(arcs)
-            for y in ops:
-                if y in frozen:
-                    for x, lit in incoming[y]:
-                        if x is not None:
-                            m.Add(self.start[y] >= self.end[x]).OnlyEnforceIf(lit)
-                    continue
-                dmax = prob.rows + prob.cols
-                dist = m.NewIntVar(0, dmax, "")
-                for x, lit in incoming[y]:
-                    if x is None:
-                        m.Add(dist == 0).OnlyEnforceIf(lit)
-                        continue
-                    dr = m.NewIntVar(0, prob.rows, "")
-                    dc = m.NewIntVar(0, prob.cols, "")
-                    m.AddAbsEquality(dr, self.op_row[x] - self.op_row[y])
-                    m.AddAbsEquality(dc, self.op_col[x] - self.op_col[y])
-                    m.Add(dist == dr + dc).OnlyEnforceIf(lit)
-                    m.Add(self.start[y] >= self.end[x]).OnlyEnforceIf(lit)
-                if not prob.transporters:
-                    m.Add(dist == 0)
-                    continue
-                moved = m.NewBoolVar("")
-                m.Add(dist >= 1).OnlyEnforceIf(moved)
-                m.Add(dist == 0).OnlyEnforceIf(moved.Not())
-                if linear_tt:
-                    tdur = dist * tt[1]
-                else:
-                    tdur = m.NewIntVar(0, max(tt), "")
-                    m.AddElement(dist, tt, tdur)
-                ts = m.NewIntVar(0, H, f"ts_{y}")
-                for x, lit in incoming[y]:
-                    if x is not None:
-                        m.Add(ts >= self.end[x]).OnlyEnforceIf(lit)
-                m.Add(ts + tdur <= self.start[y])
-                if self.exact:
-                    prow = m.NewIntVar(0, prob.rows - 1, "")
-                    pcol = m.NewIntVar(0, prob.cols - 1, "")
-                    for x, lit in incoming[y]:
-                        if x is not None:
-                            m.Add(prow == self.op_row[x]).OnlyEnforceIf(lit)
-                            m.Add(pcol == self.op_col[x]).OnlyEnforceIf(lit)
-                    tend_x = m.NewIntVar(0, H, "")
-                    m.Add(tend_x == ts + tdur)
-                    self.tinfo[y] = (ts, tend_x, moved, prow, pcol)
-                    self.tstart[y] = ts
-                    self.moved[y] = moved
-                    continue
-                size = m.NewIntVar(0, H, "")
-                m.Add(size == tdur + tdelta)
-                tend = m.NewIntVar(0, H, "")
-                m.Add(tend == ts + tdur)
-                tr_ivs.append(m.NewOptionalIntervalVar(ts - tdelta, size, tend, moved, ""))
-                tr_dem.append(1)
-                self.tstart[y] = ts
-                self.moved[y] = moved
-        if self.exact:
-            self._build_exact_transporters()
-            tr_ivs = []
-        for t in prob.transporters:
-            r = ticks(t.release_s)
-            if r > 0 and not self.exact:
-                tr_ivs.append(m.NewIntervalVar(0, r, r, ""))
-                tr_dem.append(1)
-        if tr_ivs and len(tr_ivs) > len(prob.transporters):
-            m.AddCumulative(tr_ivs, tr_dem, len(prob.transporters))
-        # ............................................................ objective
-        lb = max([inst.now] + [ticks(f.end_s) for f in frozen.values()])
-        self.makespan = m.NewIntVar(lb, H, "makespan")
-        for o in prob.operations:
-            m.Add(self.makespan >= self.end[o.id])
-        m.Minimize(self.makespan)
 
-    # ..................................................................... exact routing
+    # ............................................................ equipment
+    def _add_equipment(self) -> None:
+        """Equipment: explicit units (exact model), cumulatives over the slots' lifetimes
+        widened by the allowance (main model), or fixed unit sequences (tightening)."""
+        if self.exact:
+            self._add_exact_units()
+        elif self.exact_units is None:
+            self._add_equipment_cumulatives()
+        else:
+            self._add_unit_sequences(self.exact_units)
+
+    def _add_equipment_cumulatives(self) -> None:
+        """Per equipment type, `Cumulative` (capacity = its units) over `[σ − allowance, δ)`
+        with demand = count needed; kept stations hold their own units; a unit released
+        later that no kept station holds until then occupies `[now, release)`."""
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        fstations = prob.state.stations
+        for e, capacity in inst.capacity.items():
+            ivs: list[cp_model.IntervalVar] = []
+            dem: list[int] = []
+            for s in self.slots:
+                if s.frozen_id is not None:
+                    fs = fstations[s.frozen_id]
+                    n = sum(
+                        1
+                        for u in fs.equipment
+                        if u in prob.unit_by_id and prob.unit_by_id[u].equipment_type == e
+                    )
+                    if n == 0:
+                        continue
+                    fst, fdis = self.frozen_setup[s.index], self.dissolve_v[s.index]
+                    ivs.append(m.new_interval_var(fst, fdis - fst, fdis, ""))
+                    dem.append(n)
+                    continue
+                need = dict(prob.kind_by_id[s.kind].needs).get(e, 0)
+                if need == 0:
+                    continue
+                d = inst.unit_delta[e]
+                st, dis = self.setup_v[s.index], self.dissolve_v[s.index]
+                size = m.new_int_var(0, H + d, "")
+                ivs.append(
+                    m.new_optional_interval_var(st - d, size, dis, self.present[s.index], "")
+                )
+                dem.append(need)
+            for u in prob.units_of_type(e):
+                r = ticks(u.release_s)
+                if r > inst.now and not self._held_until_release(u):
+                    ivs.append(m.new_interval_var(inst.now, r - inst.now, r, ""))
+                    dem.append(1)
+            if ivs and sum(dem) > capacity:
+                m.add_cumulative(ivs, dem, capacity)
+
     def _held_until_release(self, unit: Unit) -> bool:
         """Does a kept station's interval above already hold `unit` from now to its release
         (a standing one, or one from before now that dissolves then)? Otherwise the unit is
@@ -488,29 +284,31 @@ class PlanningModel:
             if unit.id in fs.equipment
         )
 
-    def _travel_table(self, speed_m_s: float) -> list[int]:
-        prob = self.inst.problem
-        return [ticks(d * prob.cell_size_m / speed_m_s) for d in range(prob.rows + prob.cols + 1)]
+    def _add_unit_sequences(self, sequences: dict[str, list[int]]) -> None:
+        """Exact travel (§5): each unit's sequence of slots is fixed, and it travels from
+        one slot's cell to the next (from its start cell after its release, first)."""
+        prob, m = self.inst.problem, self.m
+        for u_id, seq in sequences.items():
+            u = prob.unit_by_id[u_id]
+            prev_cell, prev_end = u.cell, ticks(u.release_s)
+            prev_slot = None
+            for si in seq:
+                s = self.slots[si]
+                st = self.setup_v[si]
+                if s.frozen_id is None:
+                    # the slot's cell is fixed in this mode (one candidate)
+                    (c,) = s.cells
+                    tr = prob.travel_ticks(prev_cell, c, u.speed_m_s)
+                    if prev_slot is None:
+                        m.add(st >= prev_end + tr)
+                    else:
+                        m.add(st >= self.dissolve_v[prev_slot] + tr)
+                    prev_cell = c
+                else:
+                    prev_cell = prob.state.stations[s.frozen_id].cell
+                prev_slot = si
 
-    def _distance(self, r1, c1, r2, c2) -> cp_model.IntVar:
-        """Manhattan cell distance of two (row, col) expressions, as a variable."""
-        m, prob = self.m, self.inst.problem
-        dr = m.NewIntVar(0, prob.rows, "")
-        dc = m.NewIntVar(0, prob.cols, "")
-        m.AddAbsEquality(dr, r1 - r2)
-        m.AddAbsEquality(dc, c1 - c2)
-        d = m.NewIntVar(0, prob.rows + prob.cols, "")
-        m.Add(d == dr + dc)
-        return d
-
-    def _timed(self, dist: cp_model.IntVar, table: list[int]) -> cp_model.LinearExprT:
-        if all(table[d] == d * table[1] for d in range(len(table))) if len(table) > 1 else True:
-            return dist * (table[1] if len(table) > 1 else 0)
-        t = self.m.NewIntVar(0, max(table), "")
-        self.m.AddElement(dist, table, t)
-        return t
-
-    def _build_exact_units(self) -> None:
+    def _add_exact_units(self) -> None:
         """Each slot picks its units; a unit used by two slots travels between their cells.
 
         `u[s,j]` puts unit j in slot s (exactly the type's counts). A unit's first station
@@ -528,15 +326,15 @@ class PlanningModel:
             for e, n in needs[s.index].items():
                 lits = []
                 for u in prob.units_of_type(e):
-                    lit = m.NewBoolVar(f"u{s.index}_{u.id}")
+                    lit = m.new_bool_var(f"u{s.index}_{u.id}")
                     self.unit_lit[(s.index, u.id)] = lit
                     lits.append(lit)
                     trip = sum(
-                        self.zcell[(s.index, c)] * prob.travel_ticks(u.speed_m_s, u.cell, c)
+                        self.zcell[(s.index, c)] * prob.travel_ticks(u.cell, c, u.speed_m_s)
                         for c in s.cells
                     )
-                    m.Add(st >= ticks(u.release_s) + trip).OnlyEnforceIf(lit)
-                m.Add(sum(lits) == n * pres)
+                    m.add(st >= ticks(u.release_s) + trip).only_enforce_if(lit)
+                m.add(sum(lits) == n * pres)
         tables: dict[float, list[int]] = {}
         for a, b in itertools.combinations(new, 2):
             shared = set(needs[a.index]) & set(needs[b.index])
@@ -544,8 +342,8 @@ class PlanningModel:
                 continue
             d = self._distance(self.row[a.index], self.col[a.index], self.row[b.index],
                                self.col[b.index])  # fmt: skip
-            first = m.NewBoolVar("")  # a before b
-            timed: dict[float, cp_model.LinearExprT] = {}
+            first = m.new_bool_var("")  # a before b
+            timed: dict[float, Expr] = {}
             for e in sorted(shared):
                 for u in prob.units_of_type(e):
                     v = u.speed_m_s
@@ -555,10 +353,217 @@ class PlanningModel:
                     la, lb = self.unit_lit[(a.index, u.id)], self.unit_lit[(b.index, u.id)]
                     sa, sb = self.setup_v[a.index], self.setup_v[b.index]
                     da, db = self.dissolve_v[a.index], self.dissolve_v[b.index]
-                    m.Add(sb >= da + timed[v]).OnlyEnforceIf([la, lb, first])
-                    m.Add(sa >= db + timed[v]).OnlyEnforceIf([la, lb, first.Not()])
+                    m.add(sb >= da + timed[v]).only_enforce_if([la, lb, first])
+                    m.add(sa >= db + timed[v]).only_enforce_if([la, lb, ~first])
 
-    def _build_exact_transporters(self) -> None:
+    # ............................................................ operations
+    def _add_operations(self) -> None:
+        """Operation on slot, and order release: each operation on one slot of a capable
+        type, within the slot's working life; frozen operations are constants on their
+        slot; `NoOverlap` per slot; a present slot holds an operation."""
+        prob, fstations = self.inst.problem, self.inst.problem.state.stations
+        slot_intervals: dict[int, list[cp_model.IntervalVar]] = {s.index: [] for s in self.slots}
+        slots_of_kind: dict[str, list[Slot]] = {}
+        for s in self.slots:
+            if s.frozen_id is None or (
+                fstations[s.frozen_id].accepts_new_work
+                and (fstations[s.frozen_id].dissolve_s is None)
+            ):
+                slots_of_kind.setdefault(s.kind, []).append(s)
+        frozen_slot = {s.frozen_id: s.index for s in self.slots if s.frozen_id is not None}
+        for op in prob.operations:
+            if op.id in prob.frozen:
+                self._add_frozen_operation(op, frozen_slot[prob.frozen[op.id].station],
+                                           slot_intervals)  # fmt: skip
+            else:
+                self._add_open_operation(op, slots_of_kind, slot_intervals)
+        self._add_slot_occupancy(slot_intervals)
+
+    def _add_frozen_operation(
+        self, op: Operation, si: int, slot_intervals: dict[int, list[cp_model.IntervalVar]]
+    ) -> None:
+        m, f = self.m, self.inst.problem.frozen[op.id]
+        a, b = ticks(f.start_s, up=False), ticks(f.end_s)
+        stv = m.new_constant(a)
+        self.start[op.id] = stv
+        self.end[op.id] = m.new_constant(b)
+        y = m.new_constant(1)
+        self.assign[(op.id, si)] = y
+        iv = m.new_interval_var(stv, b - a, b, "")
+        slot_intervals[si].append(iv)
+        self.master[op.id] = iv
+        self.op_row[op.id] = m.new_constant(self.slots[si].cells[0][0])
+        self.op_col[op.id] = m.new_constant(self.slots[si].cells[0][1])
+
+    def _add_open_operation(
+        self,
+        op: Operation,
+        slots_of_kind: dict[str, list[Slot]],
+        slot_intervals: dict[int, list[cp_model.IntervalVar]],
+    ) -> None:
+        """`y ⇒ p_s`, `S ≥ σ_s + setup`, `E ≤ δ_s`, its cell the slot's; `S ≥ release`."""
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        rel = max(inst.release[op.id], inst.now)
+        stv = m.new_int_var(rel, H, f"s_{op.id}")
+        self.start[op.id] = stv
+        ys, durs = [], []
+        r = m.new_int_var(0, prob.rows - 1, "")
+        c = m.new_int_var(0, prob.cols - 1, "")
+        self.op_row[op.id], self.op_col[op.id] = r, c
+        for kind_id, p in inst.p[op.id].items():
+            if self.kinds_for is not None and kind_id not in self.kinds_for[op.id]:
+                continue
+            for s in slots_of_kind.get(kind_id, []):
+                y = m.new_bool_var(f"y_{op.id}_{s.index}")
+                self.assign[(op.id, s.index)] = y
+                ys.append(y)
+                durs.append(p)
+                iv = m.new_optional_fixed_size_interval_var(stv, p, y, "")
+                slot_intervals[s.index].append(iv)
+                m.add_implication(y, self.present[s.index])
+                m.add(stv >= self.setup_v[s.index] + inst.setup[kind_id]).only_enforce_if(y)
+                m.add(stv + p <= self.dissolve_v[s.index]).only_enforce_if(y)
+                m.add(r == self.row[s.index]).only_enforce_if(y)
+                m.add(c == self.col[s.index]).only_enforce_if(y)
+        m.add_exactly_one(ys)
+        lo, hi = min(durs), max(durs)
+        dur = m.new_int_var(lo, hi, "")
+        m.add(dur == sum(p * y for p, y in zip(durs, ys, strict=True)))
+        endv = m.new_int_var(rel + lo, H, f"e_{op.id}")
+        m.add(endv == stv + dur)
+        self.end[op.id] = endv
+        self.master[op.id] = m.new_interval_var(stv, dur, endv, "")
+
+    def _add_slot_occupancy(self, slot_intervals: dict[int, list[cp_model.IntervalVar]]) -> None:
+        """`NoOverlap` of each slot's operations (SA11); a present slot holds an operation."""
+        m = self.m
+        for s in self.slots:
+            ivs = slot_intervals[s.index]
+            if len(ivs) > 1:
+                m.add_no_overlap(ivs)
+            if s.frozen_id is None:
+                ys = [y for (o, si), y in self.assign.items() if si == s.index]
+                if ys:
+                    m.add(sum(ys) >= 1).only_enforce_if(self.present[s.index])
+                else:
+                    m.add(self.present[s.index] == 0)
+
+    # ............................................................ assemblies
+    def _add_assemblies(self) -> None:
+        """Assembly: `NoOverlap` of its operations, DAG edges, a circuit over the arcs some
+        topological order can use, and each operation's inbound transport."""
+        prob, m = self.inst.problem, self.m
+        for a in prob.assemblies:
+            ops = list(a.operations)
+            m.add_no_overlap([self.master[o] for o in ops])
+            for x, y in a.precedence:
+                m.add(self.start[y] >= self.end[x])
+            incoming = self._add_circuit(a)
+            for y in ops:
+                self._add_inbound_transport(y, incoming[y])
+
+    def _add_circuit(self, a: Assembly) -> dict[str, _Incoming]:
+        """`AddCircuit` over the arcs (depot arcs for possible first and last operations);
+        returns each operation's possible predecessors with their arc literals."""
+        m = self.m
+        ops = list(a.operations)
+        node = {o: i + 1 for i, o in enumerate(ops)}
+        arcs = []
+        incoming: dict[str, _Incoming] = {o: [] for o in ops}
+        for o in ops:
+            if a.may_be_first(o):
+                lit = m.new_bool_var("")
+                arcs.append((0, node[o], lit))
+                incoming[o].append((None, lit))
+                self.arcs[(a.id, "", o)] = lit
+            if a.may_be_last(o):
+                lit = m.new_bool_var("")
+                arcs.append((node[o], 0, lit))
+                self.arcs[(a.id, o, "")] = lit
+        for x in ops:
+            for y in ops:
+                if a.may_follow_directly(x, y):
+                    lit = m.new_bool_var("")
+                    arcs.append((node[x], node[y], lit))
+                    incoming[y].append((x, lit))
+                    self.arcs[(a.id, x, y)] = lit
+        m.add_circuit(arcs)
+        return incoming
+
+    def _add_inbound_transport(self, y: str, incoming: _Incoming) -> None:
+        """An active arc x→y gives `S_y ≥ E_x`, `d_y` = the Manhattan distance of their
+        cells, `T_y ≥ E_x`, `T_y + tt(d_y) ≤ S_y`; a transport is present iff `d_y ≥ 1`."""
+        inst, prob, m, H = self.inst, self.inst.problem, self.m, self.H
+        if y in prob.frozen:
+            for x, lit in incoming:
+                if x is not None:
+                    m.add(self.start[y] >= self.end[x]).only_enforce_if(lit)
+            return
+        dmax = prob.rows + prob.cols
+        dist = m.new_int_var(0, dmax, "")
+        for x, lit in incoming:
+            if x is None:
+                m.add(dist == 0).only_enforce_if(lit)
+                continue
+            dr = m.new_int_var(0, prob.rows, "")
+            dc = m.new_int_var(0, prob.cols, "")
+            m.add_abs_equality(dr, self.op_row[x] - self.op_row[y])
+            m.add_abs_equality(dc, self.op_col[x] - self.op_col[y])
+            m.add(dist == dr + dc).only_enforce_if(lit)
+            m.add(self.start[y] >= self.end[x]).only_enforce_if(lit)
+        if not prob.transporters:
+            m.add(dist == 0)
+            return
+        moved = m.new_bool_var("")
+        m.add(dist >= 1).only_enforce_if(moved)
+        m.add(dist == 0).only_enforce_if(~moved)
+        tdur = self._timed(dist, inst.transport_ticks)
+        ts = m.new_int_var(0, H, f"ts_{y}")
+        for x, lit in incoming:
+            if x is not None:
+                m.add(ts >= self.end[x]).only_enforce_if(lit)
+        m.add(ts + tdur <= self.start[y])
+        self.tstart[y] = ts
+        self.moved[y] = moved
+        if self.exact:
+            prow = m.new_int_var(0, prob.rows - 1, "")
+            pcol = m.new_int_var(0, prob.cols - 1, "")
+            for x, lit in incoming:
+                if x is not None:
+                    m.add(prow == self.op_row[x]).only_enforce_if(lit)
+                    m.add(pcol == self.op_col[x]).only_enforce_if(lit)
+            tend_x = m.new_int_var(0, H, "")
+            m.add(tend_x == ts + tdur)
+            self.tinfo[y] = _Inbound(ts, tend_x, moved, prow, pcol)
+            return
+        tdelta = inst.transporter_delta
+        size = m.new_int_var(0, H, "")
+        m.add(size == tdur + tdelta)
+        tend = m.new_int_var(0, H, "")
+        m.add(tend == ts + tdur)
+        self._transport_intervals.append(
+            m.new_optional_interval_var(ts - tdelta, size, tend, moved, "")
+        )
+        self._transport_demands.append(1)
+
+    # ............................................................ transporters
+    def _add_transporters(self) -> None:
+        """Transporters: explicit routing (exact model), or a `Cumulative` (capacity = the
+        transporters) over `[T − allowance, T + tt(d))` and their release intervals."""
+        prob, m = self.inst.problem, self.m
+        ivs, dem = self._transport_intervals, self._transport_demands
+        if self.exact:
+            self._add_exact_transporters()
+            ivs = []
+        for t in prob.transporters:
+            r = ticks(t.release_s)
+            if r > 0 and not self.exact:
+                ivs.append(m.new_interval_var(0, r, r, ""))
+                dem.append(1)
+        if ivs and len(ivs) > len(prob.transporters):
+            m.add_cumulative(ivs, dem, len(prob.transporters))
+
+    def _add_exact_transporters(self) -> None:
         """Each transport picks a transporter; two on one transporter are ordered with the
         empty trip from the first drop-off to the second pick-up (first trips from the
         transporter's start cell). Trips at the slowest transporter's speed."""
@@ -567,20 +572,19 @@ class PlanningModel:
         if not trs or not self.tinfo:
             return
         table = inst.transport_ticks
-        self.tr_lit: dict[tuple[str, str], cp_model.IntVar] = {}
         ys = sorted(self.tinfo)
         for y in ys:
             ts, _, moved, prow, pcol = self.tinfo[y]
             if len(trs) == 1:
                 self.tr_lit[(y, trs[0].id)] = moved
             else:
-                lits = [m.NewBoolVar(f"q_{y}_{t.id}") for t in trs]
+                lits = [m.new_bool_var(f"q_{y}_{t.id}") for t in trs]
                 for t, lit in zip(trs, lits, strict=True):
                     self.tr_lit[(y, t.id)] = lit
-                m.Add(sum(lits) == moved)
+                m.add(sum(lits) == moved)
             for t in trs:
                 d0 = self._distance(prow, pcol, t.cell[0], t.cell[1])
-                m.Add(ts >= ticks(t.release_s) + self._timed(d0, table)).OnlyEnforceIf(
+                m.add(ts >= ticks(t.release_s) + self._timed(d0, table)).only_enforce_if(
                     self.tr_lit[(y, t.id)]
                 )
         for y1, y2 in itertools.combinations(ys, 2):
@@ -588,11 +592,51 @@ class PlanningModel:
             ts2, te2, _, pr2, pc2 = self.tinfo[y2]
             e12 = self._timed(self._distance(self.op_row[y1], self.op_col[y1], pr2, pc2), table)
             e21 = self._timed(self._distance(self.op_row[y2], self.op_col[y2], pr1, pc1), table)
-            first = m.NewBoolVar("")
+            first = m.new_bool_var("")
             for t in trs:
                 l1, l2 = self.tr_lit[(y1, t.id)], self.tr_lit[(y2, t.id)]
-                m.Add(ts2 >= te1 + e12).OnlyEnforceIf([l1, l2, first])
-                m.Add(ts1 >= te2 + e21).OnlyEnforceIf([l1, l2, first.Not()])
+                m.add(ts2 >= te1 + e12).only_enforce_if([l1, l2, first])
+                m.add(ts1 >= te2 + e21).only_enforce_if([l1, l2, ~first])
+
+    # ............................................................ objective
+    def _add_objective(self) -> None:
+        """Objective: minimise the makespan `≥ E_i`, within the horizon."""
+        inst, prob, m = self.inst, self.inst.problem, self.m
+        lb = max([inst.now] + [ticks(f.end_s) for f in prob.frozen.values()])
+        self.makespan = m.new_int_var(lb, self.H, "makespan")
+        for o in prob.operations:
+            m.add(self.makespan >= self.end[o.id])
+        m.minimize(self.makespan)
+
+    # ............................................................ travel terms
+    def _travel_table(self, speed_m_s: float) -> list[int]:
+        prob = self.inst.problem
+        return [ticks(d * prob.cell_size_m / speed_m_s) for d in range(prob.rows + prob.cols + 1)]
+
+    def _distance(
+        self,
+        r1: Expr,
+        c1: Expr,
+        r2: Expr,
+        c2: Expr,
+    ) -> cp_model.IntVar:
+        """Manhattan cell distance of two (row, col) expressions, as a variable."""
+        m, prob = self.m, self.inst.problem
+        dr = m.new_int_var(0, prob.rows, "")
+        dc = m.new_int_var(0, prob.cols, "")
+        m.add_abs_equality(dr, r1 - r2)
+        m.add_abs_equality(dc, c1 - c2)
+        d = m.new_int_var(0, prob.rows + prob.cols, "")
+        m.add(d == dr + dc)
+        return d
+
+    def _timed(self, dist: cp_model.IntVar, table: list[int]) -> Expr:
+        """The travel time `table[dist]`: linear when the table is, else an element."""
+        if all(table[d] == d * table[1] for d in range(len(table))) if len(table) > 1 else True:
+            return dist * (table[1] if len(table) > 1 else 0)
+        t = self.m.new_int_var(0, max(table), "")
+        self.m.add_element(dist, table, t)
+        return t
 
     # ..................................................................... hint
     def add_hint(
@@ -602,20 +646,21 @@ class PlanningModel:
         unit_seq: dict[str, list[int]] | None = None,
         transporter_of: dict[str, str] | None = None,
     ) -> None:
-        m, prob, inst = self.m, self.inst.problem, self.inst
-        del m
-        self._hinted: set[int] = set()
+        """Hint every variable with the value `sol` gives it (`mapping`: its stations to
+        slots); the exact model also takes the plan's units and transporters."""
+        prob, inst = self.inst.problem, self.inst
+        self._hinted = set()
         used = {mapping[i]: st for i, st in enumerate(sol.stations)}
         if self.unit_lit and unit_seq is not None:
             on = {(mapping[i], u) for u, seq in unit_seq.items() for i in seq}
             for k, lit in self.unit_lit.items():
                 self._hint(lit, 1 if k in on else 0)
-        if getattr(self, "tr_lit", None) and transporter_of is not None:
+        if self.tr_lit and transporter_of is not None:
             for (y, t), lit in self.tr_lit.items():
                 self._hint(lit, 1 if transporter_of.get(y) == t else 0)
         for s in self.slots:
             if s.frozen_id is not None:
-                if s.index in used and not isinstance(self.dissolve_v[s.index], int):
+                if s.index in used:
                     self._hint(self.dissolve_v[s.index], used[s.index].dissolve)
                 continue
             st = used.get(s.index)
@@ -628,9 +673,9 @@ class PlanningModel:
             if op.id in prob.frozen:
                 continue
             si = mapping[sol.op_station[op.id]]
-            for (o, sj), y in self.assign.items():
+            for (o, sj), lit in self.assign.items():
                 if o == op.id:
-                    self._hint(y, 1 if sj == si else 0)
+                    self._hint(lit, 1 if sj == si else 0)
             self._hint(self.start[op.id], sol.op_start[op.id])
             self._hint(self.end[op.id], sol.op_start[op.id] + sol.op_p(inst, op.id))
             cell = sol.stations[sol.op_station[op.id]].cell
@@ -650,17 +695,16 @@ class PlanningModel:
                         self._hint(self.tstart[y], sol.transport_start[y])
         self._hint(self.makespan, sol.makespan)
 
-    def _hint(self, var, value: int) -> None:
-        if not isinstance(var, cp_model.IntVar):
-            return
-        idx = var.Index()
+    def _hint(self, var: cp_model.IntVar, value: int) -> None:
+        """Hint a variable once; constants (fixed domains) are left alone."""
+        idx = var.index
         if idx < 0 or idx in self._hinted:
             return
-        dom = list(self.m.Proto().variables[idx].domain)
+        dom = list(self.m.proto.variables[idx].domain)
         if len(dom) == 2 and dom[0] == dom[1]:
             return
         self._hinted.add(idx)
-        self.m.AddHint(var, int(value))
+        self.m.add_hint(var, int(value))
 
     # ..................................................................... solve
     def solve(
@@ -670,135 +714,73 @@ class PlanningModel:
         tracker: ProgressTracker | None = None,
         log: bool = False,
         seed: int = 0,
-        params: dict | None = None,
         stall_s: float | None = None,
     ) -> CpResult:
-        solver = cp_model.CpSolver()
-        solver.parameters.max_time_in_seconds = max(0.1, time_limit_s)
-        solver.parameters.num_workers = threads
-        solver.parameters.random_seed = seed
-        solver.parameters.log_search_progress = log
-        for k, v in (params or {}).items():
-            if isinstance(v, list):
-                getattr(solver.parameters, k).extend(v)
-            else:
-                setattr(solver.parameters, k, v)
-        cb = _Callback(tracker)
-        t0 = time.monotonic()
-        watch = None
-        if stall_s is not None:
-            # stop when no better solution came for `stall_s` seconds
-            done = threading.Event()
-
-            def watchdog() -> None:
-                while not done.wait(0.25):
-                    last = cb.last_improvement
-                    idle = time.monotonic() - (last or t0)
-                    if idle > (stall_s if last is not None else 2 * stall_s):
-                        solver.StopSearch()
-                        return
-
-            watch = threading.Thread(target=watchdog, daemon=True)
-            watch.start()
-        status = solver.Solve(self.m, cb)
-        if watch is not None:
-            done.set()
-            watch.join()
-        wall = time.monotonic() - t0
-        name = solver.StatusName(status)
-        if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            return CpResult(None, name, 0, wall, cb.times)
-        return CpResult(
-            self.extract(solver), name, math.ceil(solver.BestObjectiveBound()), wall, cb.times
-        )
+        """Solve; `stall_s` stops the search when no better solution came for that long."""
+        run = run_cp_sat(self.m, time_limit_s, threads, tracker, log=log, seed=seed,
+                         stall_s=stall_s)  # fmt: skip
+        if not run.has_solution:
+            return CpResult(None, run.status, 0, run.wall_s)
+        bound = math.ceil(run.solver.best_objective_bound)
+        return CpResult(self.extract(run.solver), run.status, bound, run.wall_s)
 
     def extract(self, solver: cp_model.CpSolver) -> Solution:
+        """The plan in ticks that the solver's solution describes."""
         prob, inst = self.inst.problem, self.inst
         index_of: dict[int, int] = {}
         stations: list[Station] = []
         for s in self.slots:
-            if not solver.Value(self.present[s.index]):
+            if not solver.value(self.present[s.index]):
                 continue
-            cell = next(c for c in s.cells if solver.Value(self.zcell[(s.index, c)]))
+            cell = next(c for c in s.cells if solver.value(self.zcell[(s.index, c)]))
             index_of[s.index] = len(stations)
             stations.append(
                 Station(
                     s.kind,
                     cell,
-                    solver.Value(self.setup_v[s.index]),
-                    solver.Value(self.dissolve_v[s.index]),
+                    solver.value(self.setup_v[s.index]),
+                    solver.value(self.dissolve_v[s.index]),
                     s.frozen_id,
                 )
             )
-        op_station, op_start = {}, {}
-        for (o, si), y in self.assign.items():
-            if solver.Value(y):
+        op_station: dict[str, int] = {}
+        op_start: dict[str, int] = {}
+        for (o, si), lit in self.assign.items():
+            if solver.value(lit):
                 op_station[o] = index_of[si]
         for o in self.start:
-            op_start[o] = solver.Value(self.start[o])
-        sequence = {}
+            op_start[o] = solver.value(self.start[o])
+        sequence: dict[str, list[str]] = {}
         for a in prob.assemblies:
             sequence[a.id] = sorted(a.operations, key=lambda o: (op_start[o], o))
             # zero-length operations: follow the circuit to break start-time ties exactly
-            succ = {}
+            succ: dict[str, str] = {}
             for (aid, x, y), lit in self.arcs.items():
-                if aid == a.id and solver.Value(lit):
+                if aid == a.id and solver.value(lit):
                     succ[x] = y
-            seq, cur = [], succ.get("")
+            seq: list[str] = []
+            cur = succ.get("")
             while cur:
                 seq.append(cur)
                 cur = succ.get(cur)
             if len(seq) == len(a.operations):
                 sequence[a.id] = seq
         transport_start = {
-            y: solver.Value(ts) for y, ts in self.tstart.items() if solver.Value(self.moved[y])
+            y: solver.value(ts) for y, ts in self.tstart.items() if solver.value(self.moved[y])
         }
         sol = Solution(stations, op_station, op_start, sequence, transport_start)
         if self.exact:
             useq: dict[str, list[int]] = {u.id: [] for u in prob.units}
             for (si, u), lit in self.unit_lit.items():
-                if solver.Value(lit):
+                if solver.value(lit):
                     useq[u].append(index_of[si])
             for u in useq:
                 useq[u].sort(key=lambda i: (stations[i].setup, i))
             sol.unit_seq = useq
             sol.transporter_of = {
                 y: t
-                for (y, t), lit in getattr(self, "tr_lit", {}).items()
-                if y in transport_start and solver.Value(lit)
+                for (y, t), lit in self.tr_lit.items()
+                if y in transport_start and solver.value(lit)
             }
         sol.finish(inst)
         return sol
-
-
-def exact_slot_pool(inst: Instance) -> list[Slot]:
-    """One slot per operation a station type can do (never fewer than an optimum needs:
-    a station holds at least one operation), each with every allowed cell."""
-    prob = inst.problem
-    demand: dict[str, int] = {}
-    for o in prob.open_operations:
-        for k in inst.p[o.id]:
-            demand[k] = demand.get(k, 0) + 1
-    slots: list[Slot] = []
-    for kind in prob.buildable_kinds:
-        for _ in range(demand.get(kind.id, 0)):
-            slots.append(Slot(len(slots), kind.id, tuple(prob.allowed_cells)))
-    return slots
-
-
-def exact_in_ticks(inst: Instance) -> bool:
-    """Are all durations whole ticks (so the exact model's bound bounds the problem)?"""
-    prob = inst.problem
-
-    def whole(x: float) -> bool:
-        return abs(x * TICKS_PER_S - round(x * TICKS_PER_S)) < 1e-6
-
-    times = [t for o in prob.operations for _, t in o.options]
-    times += [k.setup_s for k in prob.station_kinds] + [o.release_s for o in prob.operations]
-    times += [u.release_s for u in (*prob.units, *prob.transporters)]
-    dmax = prob.rows + prob.cols
-    for v in {u.speed_m_s for u in (*prob.units, *prob.transporters)}:
-        times += [d * prob.cell_size_m / v for d in range(dmax + 1)]
-    if len({t.speed_m_s for t in prob.transporters}) > 1:
-        return False
-    return all(whole(t) for t in times)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.patches import Rectangle
 
 from lmas_kg.planning.schedule import Schedule
 
@@ -30,7 +32,9 @@ def gantt_png(
     assemblies = sorted({o.assembly for o in schedule.operations})
     colour_of = {a: colours(i % 20) for i, a in enumerate(assemblies)}
 
-    def bar(row: str, start: float, end: float, offset: float, thickness: float, **style):
+    def bar(
+        row: str, start: float, end: float, offset: float, thickness: float, **style: Any
+    ) -> None:
         if row in index:
             span = [(start, max(end - start, 1.0))]
             ax.broken_barh(span, (index[row] + offset, thickness), **style)
@@ -76,7 +80,7 @@ def gantt_png(
     ax.invert_yaxis()
     ax.set_xlabel("time [s]")
     ax.grid(axis="x", linestyle=":", linewidth=0.5)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=colour_of[a]) for a in assemblies]
+    handles = [Rectangle((0, 0), 1, 1, color=colour_of[a]) for a in assemblies]
     if handles:
         ax.legend(handles, assemblies, loc="upper right", fontsize=7, ncol=min(6, len(handles)))
     makespan = schedule.makespan_s or 0.0

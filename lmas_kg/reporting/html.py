@@ -7,6 +7,7 @@ from __future__ import annotations
 import html
 import json
 from pathlib import Path
+from typing import Any
 
 from lmas_kg.planning.schedule import Schedule
 
@@ -18,7 +19,7 @@ PALETTE = [
 ]  # fmt: skip
 
 
-def _bars(s: Schedule, which: str) -> list[dict]:
+def _bars(s: Schedule, which: str) -> list[dict[str, Any]]:
     out = []
     for st in s.stations:
         out.append({"row": st.id, "a": st.setup_start_s, "b": st.ready_s, "k": "setup",

@@ -3,8 +3,9 @@ calls; see `facade.py`. It knows nothing of HTTP."""
 
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.errors import Conflict, NotFound, ServiceError
-from lmas_kg.service.facade import Service, knowledge_summary
+from lmas_kg.service.facade import Service
 from lmas_kg.service.jobs import Job
+from lmas_kg.service.system_knowledge import knowledge_summary
 
 __all__ = [
     "Conflict",

@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lmas_kg.knowledge.resources import knowledge_dir
 from lmas_kg.knowledge.sparql_endpoint import EndpointConfig
 
-EXAMPLES_DIR = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLES_DIR = knowledge_dir("examples")  # inside the wheel, or the checkout's examples/
 
 
 @dataclass(frozen=True)

@@ -1,27 +1,21 @@
-"""Planning jobs and the service's own records (JSON in the service graph), written in the
-same transaction as what they describe."""
+"""Planning jobs: what a job was made for, its status, live progress and result, and the
+jobs of a process by id and by idempotency key, each recorded in the service graph."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
-import pyoxigraph as ox
-
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
-from lmas_kg.planning.progress import Progress
-
-SERVICE_GRAPH = ns.GRAPH + "service"
-SVC = ns.BASE + "service#"
-_RECORD = ox.NamedNode(SVC + "record")
-_SERVICE_GRAPH = ox.NamedNode(SERVICE_GRAPH)
+from lmas_kg.service.records import record_update
 
 
-def _now() -> str:
+def timestamp() -> str:
+    """Now, in ISO 8601 UTC to the millisecond (a job's times and notes)."""
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
@@ -33,7 +27,7 @@ class Job:
     orders: list[str]
     assemblies: list[str] = field(default_factory=list)
     status: str = "queued"  # queued | running | done | failed | superseded
-    created_at: str = field(default_factory=_now)
+    created_at: str = field(default_factory=timestamp)
     started_at: str | None = None
     finished_at: str | None = None
     progress: dict[str, Any] | None = None
@@ -47,6 +41,11 @@ class Job:
     def iri(self) -> str:
         return ns.instance_iri("job", self.id)
 
+    @property
+    def pending(self) -> bool:
+        """Whether the job is still to be planned (queued, or interrupted while running)."""
+        return self.status in ("queued", "running")
+
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -56,49 +55,41 @@ class Job:
         return cls(**{k: v for k, v in obj.items() if k in known})
 
 
-def _progress_json(p: Progress) -> dict[str, Any]:
-    return {
-        "elapsed_s": round(p.elapsed_s, 3),
-        "incumbent_s": p.incumbent_s,
-        "bound_s": p.bound_s,
-        "gap": p.gap,
-        "phase": p.phase,
-        "solutions": p.solutions,
-    }
+def job_update(job: Job) -> str:
+    """The SPARQL update recording `job` as it is now."""
+    return record_update(job.iri, job.to_json(), "PlanningJob")
 
 
-def _record_update(subject: str, record: dict[str, Any], kind: str) -> str:
-    """One SPARQL update replacing the JSON record of `subject` in the service graph."""
-    s = f"<{subject}>"
-    literal = ox.Literal(json.dumps(record, ensure_ascii=False, sort_keys=True))
-    return (
-        f"DELETE WHERE {{ GRAPH <{SERVICE_GRAPH}> {{ {s} <{SVC}record> ?r }} }} ;\n"
-        f"INSERT DATA {{ GRAPH <{SERVICE_GRAPH}> {{ {s} a <{SVC}{kind}> ; "
-        f"<{SVC}record> {literal} }} }}"
-    )
+class JobRegistry:
+    """The planning jobs of this process, by id and by idempotency key."""
 
+    def __init__(self, store: KnowledgeStore) -> None:
+        self._store = store
+        self._by_id: dict[str, Job] = {}
+        self._by_key: dict[str, str] = {}
 
-class _AlsoWriting:
-    """The store, with one more update appended to the next write request, so that both
-    are applied in one transaction (the accepted orders and their job record; a new case,
-    and the end of the old one's plan and execution)."""
+    def add(self, job: Job) -> None:
+        self._by_id[job.id] = job
+        if job.idempotency_key is not None:
+            self._by_key[job.idempotency_key] = job.id
 
-    def __init__(self, store: KnowledgeStore, extra: str) -> None:
-        self._target = store
-        self._extra = extra
-        self.written = False
+    def get(self, job_id: str) -> Job | None:
+        return self._by_id.get(job_id)
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._target, name)
+    def with_key(self, idempotency_key: str) -> Job | None:
+        """The job of the request that came with `idempotency_key` first."""
+        job_id = self._by_key.get(idempotency_key)
+        return None if job_id is None else self._by_id[job_id]
 
-    def update(self, sparql: str) -> None:
-        if not self.written:
-            sparql = f"{sparql} ;\n{self._extra}"
-            self.written = True
-        self._target.update(sparql)
+    def all(self) -> list[Job]:
+        """Every job, oldest first."""
+        return sorted(self._by_id.values(), key=lambda j: j.created_at)
 
-    def replace_graph(self, graph: str, triples: Any) -> None:
-        body = " .\n".join(f"{t.subject} {t.predicate} {t.object}" for t in triples)
-        self.update(
-            f"DROP SILENT GRAPH <{graph}> ;\nINSERT DATA {{ GRAPH <{graph}> {{ {body} }} }}"
-        )
+    def latest_for(self, order_id: str) -> Job | None:
+        """The newest job made for order `order_id`."""
+        jobs = [j for j in self._by_id.values() if order_id in j.orders]
+        return max(jobs, key=lambda j: j.created_at, default=None)
+
+    def save(self, jobs: Iterable[Job]) -> None:
+        """Record `jobs` as they are now, in one transaction."""
+        self._store.update(" ;\n".join(job_update(j) for j in jobs))

@@ -1,5 +1,10 @@
 """The execution under operator control: a runner thread stepping the simulation, paced or
-as fast as possible, with injected failures recorded for a replay after a restart."""
+as fast as possible, with injected failures recorded for a replay after a restart.
+
+One module though long: the runner, the commands and the failure injections share one
+execution and one lock (a failure is armed, handled and recorded under the lock the runner
+steps with), so they are read together.
+"""
 
 from __future__ import annotations
 
@@ -7,15 +12,20 @@ import contextlib
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterator
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any
 
+from lmas_kg.disruption.spec import FailureSpecError, parse_when
 from lmas_kg.knowledge import loading
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.service.errors import Conflict, NotFound
+from lmas_kg.service.errors import Conflict, NotFound, ServiceError
+
+if TYPE_CHECKING:
+    from lmas_kg.disruption import Decision, SwitchMechanism
+    from lmas_kg.simulation.engine import Execution
 
 log = logging.getLogger(__name__)
 _NOW_EPS_S = 1e-7  # "now" for a failure: just after the last event
@@ -29,10 +39,10 @@ class Simulation:
     command or a read never sees the holons half-way through an event.
     """
 
-    def __init__(self, store: KnowledgeStore, on_change: Callable[[dict[str, Any]], None]):
+    def __init__(self, store: KnowledgeStore, on_change: Callable[[dict[str, Any]], None]) -> None:
         self.store = store
         self.lock = threading.RLock()
-        self.execution = None
+        self.execution: Execution | None = None
         self.plan: Schedule | None = None
         self.speed: float | None = None
         self.state = "idle"  # idle | running | paused | finished
@@ -51,7 +61,7 @@ class Simulation:
 
     # -- building ---------------------------------------------------------------------
 
-    def _ensure(self):
+    def _ensure(self) -> Execution:
         if self.execution is None:
             from lmas_kg.planning.plan_graph import read_schedule
             from lmas_kg.simulation.engine import Execution
@@ -104,18 +114,54 @@ class Simulation:
             self._changed()
 
     def set_time(self, t: float) -> None:
-        was_running = self.state == "running"
-        self._halt()
-        with self.lock:
+        with self.held(), self.lock:
             ex = self._ensure()
             ex.set_time(t)
-            self.state = "finished" if ex.finished else ("running" if was_running else "paused")
-            if self.state == "running":
-                self._launch()
+            if ex.finished:
+                self.state = "finished"
+            elif self.state != "running":
+                self.state = "paused"
             self._changed()
 
+    def resume(self, saved: Mapping[str, Any], time_s: float) -> None:
+        """Carry on the execution a previous process recorded (its control state `saved`):
+        replayed (deterministically) up to `time_s`, then running at its speed or paused, as
+        it was. When it cannot be (no plan, no case), it is left idle and the error raised."""
+        try:
+            with self.lock:
+                self.speed = saved.get("speed")
+                self.state = "running" if saved.get("state") == "running" else "paused"
+                if saved.get("disruptions"):
+                    self.restore_disruptions(saved["disruptions"])
+            self.set_time(time_s)  # running: it goes on from there at once
+        except (ServiceError, LookupError):
+            with self.lock:
+                self.state, self.speed = "idle", None
+            raise
+
+    def close(self) -> None:
+        """Stop the runner for good (the process is closing). The recorded control state
+        stays as it is, so that the next process resumes the execution."""
+        self._halt()
+
     @contextlib.contextmanager
-    def exclusive(self) -> Iterator[Any]:
+    def held(self) -> Iterator[None]:
+        """The runner stopped for the block, so that a change is applied while the clock
+        stands; afterwards it runs on if it was running and still is (a reset in the block,
+        for one, leaves it stopped). A block that raises leaves it as if nothing was asked.
+        Commands and reads still run meanwhile: hold `lock` too to keep them out."""
+        was_running = self.state == "running"
+        self._halt()
+        try:
+            yield
+        finally:
+            with self.lock:
+                runs_on = was_running and self.state == "running" and self._thread is None
+                if runs_on and self.execution is not None:
+                    self._launch()
+
+    @contextlib.contextmanager
+    def exclusive(self) -> Iterator[Execution | None]:
         """The execution, held still for a command or a consistent read."""
         with self.lock:
             yield self.execution
@@ -138,6 +184,7 @@ class Simulation:
 
     def _run(self) -> None:
         ex = self.execution
+        assert ex is not None  # _launch runs an execution
         wall0, sim0 = self._pace
         try:
             while not self._stop.is_set():
@@ -167,19 +214,21 @@ class Simulation:
 
     # -- disruptions (POST /disruptions) ----------------------------------------------
 
-    def _smh(self, ex, replay: list[Any] | None = None):
+    def _smh(self, ex: Execution, replay: list[Any] | None = None) -> SwitchMechanism:
         """The execution's switch mechanism holon, created on the first injection."""
         from lmas_kg.disruption import SwitchMechanism
 
-        if ex.disruptions is None:
-            SwitchMechanism(ex, self.plan, [], replay=replay, **self.disruption_options)
-        return ex.disruptions
+        smh: SwitchMechanism | None = ex.disruptions
+        if smh is None:
+            assert self.plan is not None  # _ensure reads the plan with the execution
+            smh = SwitchMechanism(ex, self.plan, [], replay=replay, **self.disruption_options)
+        return smh
 
     def inject(self, unit: str, at: float | str | None, strategy: str) -> dict[str, Any]:
         """Arm a failure of equipment unit `unit` (validated first; nothing is armed when a
         rule is broken): `at` None/"now" (now), seconds or "t=SECONDS" (a simulated time),
-        or an operation id (at its end). A paused simulation handles a failure that is due
-        at once; a running one as it gets there."""
+        or an operation id (at its end), as `parse_when` reads it. A paused simulation
+        handles a failure that is due at once; a running one as it gets there."""
         from lmas_kg.disruption import STRATEGIES, FailureSpec
         from lmas_kg.disruption.spec import unit_problem
 
@@ -203,32 +252,15 @@ class Simulation:
             if strategy not in STRATEGIES:
                 known = ", ".join(STRATEGIES)
                 bad("/strategy", "strategy-known", f"Unknown strategy {strategy!r} ({known}).")
-            at_s: float | None = None
-            operation: str | None = None
-            if isinstance(at, str):
-                text_at = at.strip()
-                if text_at.lower() in ("", "now"):
-                    at = None
-                elif text_at.lower().startswith("t="):
-                    try:
-                        at = float(text_at[2:])
-                    except ValueError:
-                        bad("/at", "at-time", f"{at!r} is not a time (t=SECONDS).")
-                        at = None
-                else:
-                    operation, at = text_at, None
-                    planned = {o.id for o in (self.plan.operations if self.plan else [])}
-                    if operation not in planned:
-                        bad("/at", "operation-known", f"No planned operation {operation!r}.")
-                    elif operation in self._ended_operations(ex):
-                        bad("/at", "operation-pending", f"{operation!r} has ended already.")
-            if isinstance(at, bool) or (at is not None and not isinstance(at, (int, float))):
-                bad("/at", "at-form", "at is null, seconds or an operation id.")
-            elif isinstance(at, (int, float)):
-                if not 0 <= at < float("inf"):
-                    bad("/at", "at-nonnegative", "The failure time is seconds >= 0.")
-                else:
-                    at_s = float(at)
+            at_s, operation, problem = _failure_time(at)
+            if problem is not None:
+                bad(*problem)
+            elif operation is not None:
+                planned = {o.id for o in (self.plan.operations if self.plan else [])}
+                if operation not in planned:
+                    bad("/at", "operation-known", f"No planned operation {operation!r}.")
+                elif operation in self._ended_operations(ex):
+                    bad("/at", "operation-pending", f"{operation!r} has ended already.")
             if violations:
                 raise InvalidInput(violations)
             smh = ex.disruptions
@@ -265,13 +297,17 @@ class Simulation:
             return self.disruption_view(ident)
 
     @staticmethod
-    def _ended_operations(ex) -> set[str]:
+    def _ended_operations(ex: Execution) -> set[str]:
         from lmas_kg.holons.sparql import render
 
         if not ex.configured:
             return set()
         rows = ex.store.select(render("executed_operations"))
-        return {r["id"].value for r in rows if r.get("end") is not None}
+        return {
+            operation.value
+            for r in rows
+            if (operation := r["id"]) is not None and r.get("end") is not None
+        }
 
     def _records_by_injection(self) -> dict[int, dict[str, Any]]:
         ex = self.execution
@@ -280,7 +316,7 @@ class Simulation:
             return {}
         handled = [r for r in smh.records if "ignored" not in r]
         by_spec = {id(spec): rec for spec, rec in zip(smh.handled_specs, handled, strict=False)}
-        out = {}
+        out: dict[int, dict[str, Any]] = {}
         for inj, spec in zip(self.injections, self._specs, strict=False):
             if id(spec) in by_spec:
                 out[inj["id"]] = by_spec[id(spec)]
@@ -301,10 +337,10 @@ class Simulation:
             ex = self.execution
             smh = None if ex is None else ex.disruptions
             records = self._records_by_injection()
-            waiting = set()
+            waiting: set[int] = set()
             if smh is not None:
                 waiting = {id(spec) for lst in smh.waiting.values() for spec, _ in lst}
-            out = []
+            out: list[dict[str, Any]] = []
             for inj, spec in zip(self.injections, self._specs, strict=False):
                 rec = records.get(inj["id"])
                 view: dict[str, Any] = {
@@ -355,12 +391,12 @@ class Simulation:
             self._noted = noted
             self._changed()
 
-    def _decisions(self) -> list[Any]:
+    def _decisions(self) -> list[Decision]:
         smh = None if self.execution is None else self.execution.disruptions
         if smh is None:
             return []
-        replay_init = getattr(smh, "_replay_init", [])
-        return smh.decisions if len(smh.decisions) >= len(replay_init) else replay_init
+        decisions: list[Decision] = smh.decisions_to_keep
+        return decisions
 
     def _persisted_disruptions(self) -> dict[str, Any]:
         return {
@@ -445,3 +481,29 @@ class Simulation:
         if self.injections:
             state["disruptions"] = self._persisted_disruptions()
         self._on_change(state)
+
+
+def _failure_time(at: object) -> tuple[float | None, str | None, tuple[str, str, str] | None]:
+    """When a requested failure happens, as `parse_when` reads `at` (simulated seconds,
+    operation), or why it cannot be read: (location, rule, message) of the violation."""
+    if isinstance(at, bool) or not (at is None or isinstance(at, int | float | str)):
+        return None, None, ("/at", "at-form", "at is null, seconds or an operation id.")
+    try:
+        at_s, operation = parse_when(at)
+    except FailureSpecError:
+        if _is_seconds(at):
+            return None, None, ("/at", "at-nonnegative", "The failure time is seconds >= 0.")
+        return None, None, ("/at", "at-time", f"{at!r} is not a time (t=SECONDS).")
+    return at_s, operation, None
+
+
+def _is_seconds(at: object) -> bool:
+    """Whether `at` is a number of seconds (given as one, or as t=SECONDS), so that a time
+    `parse_when` refused is one out of range rather than no time at all."""
+    if not isinstance(at, str):
+        return True
+    try:
+        float(at.strip()[2:])
+    except ValueError:
+        return False
+    return True

@@ -19,7 +19,7 @@ from typing import Any
 class Timer:
     __slots__ = ("args", "at", "cancelled", "fn")
 
-    def __init__(self, at: float, fn: Callable[..., Any], args: tuple[Any, ...]):
+    def __init__(self, at: float, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
         self.at = at
         self.fn = fn
         self.args = args
@@ -36,7 +36,6 @@ class Clock:
         self._heap: list[tuple[float, int, Timer]] = []
         self._seq = itertools.count()
         self._pause = threading.Event()
-        self.events_run = 0
 
     # -- scheduling ------------------------------------------------------------
 
@@ -58,10 +57,6 @@ class Clock:
                 n += 1
         return n
 
-    @property
-    def pending(self) -> int:
-        return sum(1 for _, _, t in self._heap if not t.cancelled)
-
     def next_time(self) -> float | None:
         while self._heap and self._heap[0][2].cancelled:
             heapq.heappop(self._heap)
@@ -75,7 +70,6 @@ class Clock:
             return False
         at, _, timer = heapq.heappop(self._heap)
         self.now = at
-        self.events_run += 1
         timer.fn(*timer.args)
         return True
 
@@ -105,10 +99,6 @@ class Clock:
     def pause(self) -> None:
         self._pause.set()
 
-    @property
-    def paused(self) -> bool:
-        return self._pause.is_set()
-
     def advance_to(self, t: float) -> None:
         """Run everything up to `t` as fast as possible, then stand at `t`."""
         speed, self.speed = self.speed, None
@@ -120,5 +110,4 @@ class Clock:
     def reset(self) -> None:
         self._heap.clear()
         self.now = 0.0
-        self.events_run = 0
         self._pause.clear()

@@ -9,6 +9,8 @@ simulated time (forward: runs up to it as fast as possible; backward: reset and 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 from lmas_kg.holons import broker, equipment, order, part, station, subassembly
 from lmas_kg.holons.bus import SimulationStarted
@@ -39,8 +41,10 @@ class Execution:
         self.wall_time_s = 0.0
         # called after every (re)build with the execution, e.g. the switch mechanism holon
         # of lmas_kg.disruption re-arming its failures on a reset
-        self.build_hooks: list = []
-        self.disruptions = None  # the switch mechanism holon, when failures are injected
+        self.build_hooks: list[Callable[[Execution], None]] = []
+        # the switch mechanism holon (lmas_kg.disruption.SwitchMechanism) once failures are
+        # injected; Any: this layer is below the one that defines it
+        self.disruptions: Any = None
         self._build()
 
     def _build(self) -> None:
@@ -79,6 +83,8 @@ class Execution:
             self.wall_time_s += time.perf_counter() - t0
 
     def pause(self) -> None:
+        """Stop `run()` after the current event (from a callback or another thread); `run()`
+        again resumes."""
         self.clock.pause()
 
     def reset(self) -> None:

@@ -9,16 +9,19 @@ graph's snapshot is compared with.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from lmas_kg.holons.bus import (
     EmptyTravelDone,
+    Event,
     MoveArrived,
     ProcessingDone,
     SetupDone,
     TransportDone,
 )
 from lmas_kg.holons.context import LocalSchedules
+from lmas_kg.holons.sparql import local_id
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.simulation.clock import Clock, Timer
@@ -26,16 +29,17 @@ from lmas_kg.simulation.noise import NoiseModel
 
 SNAP_S = 1e-6
 
+Span = tuple[float, float | None]  # an activity's start and end (None while under way)
+
 
 def cell_of(cell_iri: str) -> tuple[int, int]:
-    r, c = cell_iri.rsplit("/", 1)[-1].split("_")
+    r, c = local_id(cell_iri).split("_")
     return int(r), int(c)
 
 
 @dataclass
 class StationRecord:
     members: list[str] = field(default_factory=list)
-    first_arrival: float | None = None
     setup_start: float | None = None
     ready: float | None = None
     dissolve: float | None = None
@@ -46,25 +50,39 @@ class World:
         self.clock = clock
         self.case = case
         self.noise = noise
-        self.publish = None  # set by bind()
-        self.local: LocalSchedules | None = None
-        self.where: dict[str, str] = {}  # unit or sub-assembly IRI -> cell IRI
+        self._local: LocalSchedules | None = None  # set by bind()
+        self._publish: Callable[[Event], None] | None = None
         self.running: dict[str, tuple[Timer, float]] = {}  # op -> (completion timer, end)
         self.held: dict[str, float] = {}  # op -> remaining processing time while paused
         self.in_motion: set[str] = set()  # units and sub-assemblies on the way
         self.stations: dict[str, StationRecord] = {}
-        self.moves: dict[str, list] = {}  # move -> [start, end or None while under way]
-        self.transports: dict[str, list] = {}
+        self.moves: dict[str, Span] = {}
+        self.transports: dict[str, Span] = {}
         self.setting_up: set[str] = set()
         self._speed = {e.id: e.speed_m_s for e in case.equipment_types}
         self._type = {u.id: u.equipment_type for u in case.equipment}
-        self.where = {
+        # unit or sub-assembly IRI -> cell IRI
+        self.where: dict[str, str] = {
             ns.instance_iri("equipment", u.id): ns.cell_iri(*u.location) for u in case.equipment
         }
 
-    def bind(self, local: LocalSchedules, publish) -> None:
-        self.local = local
-        self.publish = publish
+    def bind(self, local: LocalSchedules, publish: Callable[[Event], None]) -> None:
+        self._local = local
+        self._publish = publish
+
+    @property
+    def local(self) -> LocalSchedules:
+        """The holons' local schedules: what each activity commanded is."""
+        if self._local is None:
+            raise RuntimeError("the world is not bound to the holons yet (bind)")
+        return self._local
+
+    @property
+    def publish(self) -> Callable[[Event], None]:
+        """How the world reports on the holons' bus."""
+        if self._publish is None:
+            raise RuntimeError("the world is not bound to the holons yet (bind)")
+        return self._publish
 
     # -- durations -------------------------------------------------------------
 
@@ -116,48 +134,67 @@ class World:
         self.stations[station].ready = self.clock.now
         self.publish(SetupDone(station))
 
+    def stop_setup(self, station: str) -> bool:
+        """Stop the setup running at `station` (one of its units failed); False if none
+        runs there."""
+        if station not in self.setting_up:
+            return False
+        done = self._setup_done
+        self.clock.cancel_where(lambda t: t.fn == done and t.args == (station,))
+        self.setting_up.discard(station)
+        return True
+
     def dissolve(self, station: str) -> None:
         self.stations.setdefault(station, StationRecord()).dissolve = self.clock.now
 
     def move(self, move: str) -> None:
         m = self.local.moves[move]
-        self.moves[move] = [self.clock.now, None]
+        self.moves[move] = (self.clock.now, None)
         self.where.pop(m.unit, None)
         self.in_motion.add(m.unit)
-        end = self._end("move", move.rsplit("/", 1)[-1], m.start, m.end)
+        end = self._end("move", local_id(move), m.start, m.end)
         self.clock.at(end, self.publish, MoveArrived(m.unit, move))
+
+    def halt_unit(self, unit: str) -> None:
+        """Unit `unit` breaks down on its way: its moves under way never arrive."""
+        local = self.local
+        arrivals = [
+            (MoveArrived(unit, move),)
+            for move, (_, end) in self.moves.items()
+            if end is None and move in local.moves and local.moves[move].unit == unit
+        ]
+        publish = self.publish
+        self.clock.cancel_where(lambda t: t.fn == publish and t.args in arrivals)
+        self.in_motion.discard(unit)
 
     def arrived(self, move: str) -> None:
         m = self.local.moves[move]
         now = self.clock.now
-        self.moves.setdefault(move, [now, now])[1] = now
+        start = self.moves.get(move, (now, None))[0]
+        self.moves[move] = (start, now)
         self.in_motion.discard(m.unit)
         self.where[m.unit] = m.to_cell
-        rec = self.stations.setdefault(m.station, StationRecord())
-        rec.members.append(m.unit)
-        if rec.first_arrival is None:
-            rec.first_arrival = now
+        self.stations.setdefault(m.station, StationRecord()).members.append(m.unit)
 
     def transport(self, transport: str) -> None:
         t = self.local.transports[transport]
-        self.transports[transport] = [self.clock.now, None]
+        self.transports[transport] = (self.clock.now, None)
         for thing in (t.unit, t.sub):
             self.where.pop(thing, None)
             self.in_motion.add(thing)
-        end = self._end("transport", transport.rsplit("/", 1)[-1], t.start, t.end)
+        end = self._end("transport", local_id(transport), t.start, t.end)
         self.clock.at(end, self._transported, transport)
 
     def _transported(self, transport: str) -> None:
         t = self.local.transports[transport]
-        self.transports[transport][1] = self.clock.now
+        self.transports[transport] = (self.transports[transport][0], self.clock.now)
         for thing in (t.unit, t.sub):
             self.in_motion.discard(thing)
             self.where[thing] = t.to_cell
         self.publish(TransportDone(transport))
 
     def travel_empty(self, unit: str, from_cell: str | None, to_cell: str) -> None:
-        uid = unit.rsplit("/", 1)[-1]
-        speed = self._speed.get(self._type.get(uid, ""), 1.0) or 1.0
+        speed = self._speed.get(self._type.get(local_id(unit), ""), 1.0) or 1.0
         a, b = cell_of(from_cell) if from_cell else cell_of(to_cell), cell_of(to_cell)
         travel = self.case.shop_floor.distance_m(a, b) / speed
         self.where.pop(unit, None)

@@ -1,4 +1,4 @@
-"""The run record (`execution.json`, ../shared/spec/execution.md) and the executed schedule.
+"""The run record (`execution.json`, docs/execution.md) and the executed schedule.
 
 Operations' executed times are read from the execution graph (what the holons wrote);
 stations as formed, equipment moves and transports as driven come from the physical
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from lmas_kg import __version__
-from lmas_kg.holons.sparql import render, value
+from lmas_kg.holons.context import LocalSchedules
+from lmas_kg.holons.sparql import bound, local_id, render, value
 from lmas_kg.planning.schedule import (
     PlannedMove,
     PlannedOperation,
@@ -26,11 +27,8 @@ from lmas_kg.simulation.engine import Execution
 from lmas_kg.simulation.physics import StationRecord, cell_of
 
 
-def _id(iri: str) -> str:
-    return iri.rsplit("/", 1)[-1]
-
-
-def _r(x: float | None) -> float | None:
+def round_s(x: float | None) -> float | None:
+    """A time in seconds as the record writes it: to the microsecond (None stays None)."""
     return None if x is None else round(x, 6)
 
 
@@ -73,9 +71,9 @@ class ExecutionRecord:
 def _abandoned(s: PlannedStation, rec: StationRecord, arrivals: list[float]) -> PlannedStation:
     """A formation a failure abandoned: the units that reached its cell, never ready; it
     ends (setup start = ready = dissolve) when the last of them was there or when the new
-    plan dissolved it, whichever is later (planning/checker.py exempts it from the setup
+    plan dissolved it, whichever is later (planning/checker/stations.py exempts it from the setup
     rules)."""
-    members = [u for u in s.equipment if any(_id(m) == u for m in rec.members)]
+    members = [u for u in s.equipment if any(local_id(m) == u for m in rec.members)]
     end = max([s.dissolve_s, *arrivals, *([rec.dissolve] if rec.dissolve is not None else [])])
     return PlannedStation(s.id, s.station_type, s.cell, members, end, end, end, s.extra)
 
@@ -86,19 +84,13 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
     ops = {op.id: op for op in plan.operations}
     operations = []
     for row in ex.store.select(render("executed_operations")):
-        start, end = row.get("start"), row.get("end")
-        if start is None or end is None:
+        began, ended = value(row.get("start")), value(row.get("end"))
+        if began is None or ended is None:
             continue
-        p = ops[value(row["id"])]
+        p = ops[bound(row, "id")]
         operations.append(
             PlannedOperation(
-                p.id,
-                p.assembly,
-                p.order,
-                p.operation_type,
-                p.station,
-                float(start.value),
-                float(end.value),
+                p.id, p.assembly, p.order, p.operation_type, p.station, float(began), float(ended)
             )
         )
     stations = []
@@ -115,7 +107,7 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
             continue
         if rec is None or rec.setup_start is None or rec.ready is None:
             continue
-        members = [u for u in s.equipment if any(_id(m) == u for m in rec.members)]
+        members = [u for u in s.equipment if any(local_id(m) == u for m in rec.members)]
         dissolve = rec.dissolve if rec.dissolve is not None else ex.now
         stations.append(
             PlannedStation(
@@ -128,7 +120,7 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
         if m is not None and end is not None:
             moves.append(
                 PlannedMove(
-                    _id(m.unit),
+                    local_id(m.unit),
                     local.stations[m.station].id,
                     cell_of(m.from_cell),
                     cell_of(m.to_cell),
@@ -142,8 +134,8 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
         if end is not None:
             transports.append(
                 PlannedTransport(
-                    _id(t.assembly),
-                    _id(t.unit),
+                    local_id(t.assembly),
+                    local_id(t.unit),
                     cell_of(t.from_cell),
                     cell_of(t.to_cell),
                     start,
@@ -167,7 +159,7 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
     )
 
 
-def _station_iri(local, station_id: str) -> str:
+def _station_iri(local: LocalSchedules, station_id: str) -> str:
     for iri, st in local.stations.items():
         if st.id == station_id:
             return iri
@@ -194,11 +186,11 @@ def build_record(
         for o in sorted(plan.operations, key=lambda o: (o.start_s, o.id))
     ]
     completion = executed.makespan_s if ex.finished else None
-    drift = None if completion is None else _r(completion - planned)
-    pct = None if drift is None or not planned else _r(100.0 * drift / planned)
+    drift = None if completion is None else round_s(completion - planned)
+    pct = None if drift is None or not planned else round_s(100.0 * drift / planned)
     sim_per_wall = ex.now / ex.wall_time_s if ex.wall_time_s > 0 else None
     info = {
-        "simulated_s": _r(ex.now),
+        "simulated_s": round_s(ex.now),
         "simulated_s_per_wall_s": None if sim_per_wall is None else round(sim_per_wall, 1),
         "sparql_queries": ex.system.queries,
         "store_quads": len(ex.store),

@@ -11,11 +11,16 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, Server, start_server
+from playwright import sync_api
+
+from support.paths import ROOT
+from support.server import Server, start_server
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# `make test` installs Debian's chromium where it may (root, as on CI); on CI it must be there.
 pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
+    CHROMIUM is None and not os.environ.get("CI"),
+    reason="Debian's chromium is not installed (apt-get install chromium)",
 )
 SHOTS = (
     ROOT / "docs" / "screenshots"
@@ -35,7 +40,6 @@ def ui_server(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture(scope="module")
 def page(ui_server: Server):
-    sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as p:
         browser = p.chromium.launch(
             executable_path=CHROMIUM,
@@ -117,21 +121,18 @@ def test_operator_page_case_order_gantt_and_holons(page):
     page.wait_for_function("document.body.dataset.simulation === 'paused'")
     shot(page, "operator-paused.png")
 
-    # 6. failure injection: offered once the disruption service exists
-    disabled = page.locator("#disruption-form fieldset").get_attribute("disabled")
-    if disabled is not None:
-        assert "not available" in page.text_content("#disruption-status")
-    else:
-        offered = page.locator("#fail-unit option").all_text_contents()
-        assert "rt1_1" in offered and "TRANSPORTER_1" not in offered  # station equipment only
-        page.select_option("#fail-unit", "rt1_1")
-        page.select_option("#fail-strategy", "LOCAL_FIX")
-        page.click("#disruption-form button")
-        page.wait_for_function(
-            "document.querySelector('#disruption-status').textContent.includes('injected')"
-        )
-        page.wait_for_selector("tr[data-disruption='1']")
-        shot(page, "operator-disruption.png")
+    # 6. failure injection from the page: station equipment only
+    assert page.locator("#disruption-form fieldset").get_attribute("disabled") is None
+    offered = page.locator("#fail-unit option").all_text_contents()
+    assert "rt1_1" in offered and "TRANSPORTER_1" not in offered
+    page.select_option("#fail-unit", "rt1_1")
+    page.select_option("#fail-strategy", "LOCAL_FIX")
+    page.click("#disruption-form button")
+    page.wait_for_function(
+        "document.querySelector('#disruption-status').textContent.includes('injected')"
+    )
+    page.wait_for_selector("tr[data-disruption='1']")
+    shot(page, "operator-disruption.png")
 
 
 def test_violations_are_shown_to_the_operator(page):

@@ -9,7 +9,9 @@ import shutil
 import subprocess
 
 import pytest
-from conftest import ROOT, start_server
+
+from support.paths import ROOT
+from support.server import start_server
 
 README = ROOT / "README.md"
 

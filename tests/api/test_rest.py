@@ -8,21 +8,14 @@ import json
 
 import httpx
 import pytest
-from conftest import (
-    FIXTURES,
-    Server,
-    case_files,
-    start_server,
-    tiny_order,
-    wait_for,
-    wait_job,
-)
 from rdflib import Graph
 from rdflib.namespace import OWL, RDF
 
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
+from support.paths import FIXTURES
+from support.server import Server, case_files, start_server, tiny_order, wait_for, wait_job
 
 PROBLEM = "application/problem+json"
 

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import Server
 from rdflib import Graph, Literal, URIRef
 from rdflib.plugins.stores.sparqlstore import SPARQLStore, SPARQLUpdateStore
 from SPARQLWrapper import CSV, JSON, JSONLD, N3, POST, RDFXML, TSV, TURTLE, XML, SPARQLWrapper
 from SPARQLWrapper.SPARQLExceptions import SPARQLWrapperException
 
 from lmas_kg.knowledge import namespaces as ns
+from support.server import Server
 
 CLASSES = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
@@ -31,6 +31,7 @@ CONSTRUCT = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 CONSTRUCT { ?c rdfs:label ?label } WHERE { ?c a owl:Class ; rdfs:label ?label }
 ORDER BY ?c LIMIT 7"""
+RELATIVE = "CONSTRUCT { <s> <p> 1 } WHERE {}"  # a W3C SPARQL 1.1 Protocol test's query
 EXPENSIVE = """SELECT * WHERE {
   GRAPH <https://w3id.org/lmas-kg/graph/ontology> { ?a ?b ?c }
   GRAPH <https://w3id.org/lmas-kg/graph/ontology> { ?d ?e ?f }
@@ -129,6 +130,27 @@ def test_post_form_post_direct_and_dataset_parameters(endpoint: str):
         httpx.get(endpoint, params={"query": CLASSES}, headers={"Accept": "image/png"}).status_code
         == 406
     )
+
+
+def test_relative_iris_resolve_against_the_endpoint_url(endpoint: str):
+    """As the SPARQL 1.1 Protocol tests expect: the endpoint's URL, as requested, is the
+    base IRI of a query (by GET, by POST directly and by POST form)."""
+    root = endpoint.rsplit("/", 1)[0]  # http://127.0.0.1:PORT
+    expected = {(URIRef(f"{root}/s"), URIRef(f"{root}/p"), Literal(1))}
+    nt = {"Accept": "application/n-triples"}
+    answers = (
+        httpx.get(endpoint, params={"query": RELATIVE}, headers=nt),
+        httpx.post(
+            endpoint, content=RELATIVE, headers={**nt, "Content-Type": "application/sparql-query"}
+        ),
+        httpx.post(endpoint, data={"query": RELATIVE}, headers=nt),
+    )
+    for r in answers:
+        assert r.status_code == 200, r.text
+        assert f"<{root}/s>" in r.text and f"<{root}/p>" in r.text
+        assert set(Graph().parse(data=r.text, format="nt")) == expected
+    turtle = wrapper(endpoint, RELATIVE, TURTLE).query().convert()  # SPARQLWrapper: bytes
+    assert set(Graph().parse(data=turtle, format="turtle")) == expected
 
 
 def test_update_is_refused_and_nothing_changes(endpoint: str):

@@ -1,14 +1,12 @@
 """Shared by the reliability tests: real `lmas serve` processes on on-disk stores (the
-helpers of tests/api/conftest.py), SPARQL over HTTP, the consistency rules of a store, and
+helpers of `support.server`), SPARQL over HTTP, the consistency rules of a store, and
 a fingerprint of what a store holds (to prove that a rejected request stored nothing)."""
 
 from __future__ import annotations
 
 import contextlib
 import gc
-import importlib.util
 import json
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,22 +15,10 @@ import httpx
 import pyoxigraph as ox
 
 from lmas_kg.knowledge import namespaces as ns
+from support.paths import FIXTURES, ROOT
+from support.server import Server, case_files, start_server, tiny_order, wait_for, wait_job
 
-ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location(
-    "lmas_api_test_support", ROOT / "tests" / "api" / "conftest.py"
-)
-_api = importlib.util.module_from_spec(_spec)
-sys.modules["lmas_api_test_support"] = _api
-_spec.loader.exec_module(_api)
-
-Server = _api.Server
-start_server = _api.start_server
-case_files = _api.case_files
-tiny_order = _api.tiny_order
-wait_job = _api.wait_job
-wait_for = _api.wait_for
-FIXTURES = _api.FIXTURES
+__all__ = ["FIXTURES", "ROOT", "Server", "case_files", "start_server", "wait_for", "wait_job"]
 
 PROBLEM = "application/problem+json"
 EXECUTION = ns.EXECUTION_GRAPH

@@ -11,6 +11,7 @@ import importlib.util
 import sys
 
 import pytest
+
 from reliability_support import ROOT, case_files, order_violations, select, start_server
 
 _spec = importlib.util.spec_from_file_location(

@@ -19,6 +19,10 @@ import time
 
 import httpx
 import pytest
+
+from lmas_kg.holons.transitions import state_name
+from lmas_kg.service import Service, ServiceConfig
+from lmas_kg.simulation.clock import Clock
 from reliability_support import (
     EXECUTION,
     KNOWLEDGE,
@@ -34,10 +38,6 @@ from reliability_support import (
     wait_for,
     wait_job,
 )
-
-from lmas_kg.holons.transitions import state_name
-from lmas_kg.service import Service, ServiceConfig
-from lmas_kg.simulation.clock import Clock
 
 SEED = int(os.environ.get("LMAS_RELIABILITY_SEED", "8"))
 KILLS = int(os.environ.get("LMAS_RELIABILITY_KILLS", "5"))

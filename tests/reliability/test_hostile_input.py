@@ -13,6 +13,7 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
+
 from reliability_support import (
     FIXTURES,
     Server,

@@ -23,6 +23,7 @@ from urllib.parse import quote
 
 import httpx
 import pytest
+
 from lmas_api.settings import Settings
 from reliability_support import (
     Server,
@@ -33,6 +34,7 @@ from reliability_support import (
     start_server,
     wait_job,
 )
+from support.paths import TINY
 
 TOKEN = "t0ken-for-tests"
 ORIGIN = "https://operator.example"
@@ -232,7 +234,7 @@ def test_clients_never_pass_server_paths(default_server: Server, tmp_path: Path)
     """Path-like input anywhere is refused, and nothing outside is read: a copy of the case
     with a marker in it, at a path the client names, never reaches the store."""
     canary = tmp_path / "canary"
-    shutil.copytree(Path(__file__).resolve().parents[1] / "fixtures" / "execution_tiny", canary)
+    shutil.copytree(TINY, canary)
     orders = json.loads((canary / "customer_order.json").read_text())
     orders["orders"][0]["customer"] = MARKER
     (canary / "customer_order.json").write_text(json.dumps(orders))

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import httpx
 import pytest
+
 from reliability_support import case_files, order, start_server, wait_for, wait_job
 
 BUDGET_S = int(os.environ.get("LMAS_SCHEMATHESIS_SECONDS", "35"))

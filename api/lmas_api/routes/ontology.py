@@ -8,9 +8,9 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Response
 
 from lmas_api.errors import problem
+from lmas_api.negotiation import negotiate
 from lmas_api.schemas import problems
 from lmas_kg.knowledge.ontology import standalone_ontology_graph
-from lmas_kg.knowledge.sparql_endpoint import negotiate
 
 router = APIRouter(prefix="/ontology", tags=["ontology"])
 

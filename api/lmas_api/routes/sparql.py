@@ -1,4 +1,5 @@
-"""The SPARQL 1.1 Protocol endpoint (`lmas_kg.knowledge.sparql_endpoint` does the work)."""
+"""The SPARQL 1.1 Protocol endpoint (`lmas_api.sparql_protocol` speaks the protocol,
+`lmas_kg.knowledge.sparql_endpoint` runs the queries)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
+from lmas_api import sparql_protocol
 from lmas_api.deps import AuthorisedDep, ServiceDep
 from lmas_api.schemas import problems
-from lmas_kg.knowledge.sparql_endpoint import parse_request
+from lmas_api.sparql_protocol import parse_request
+from lmas_kg.service import Service
 
 router = APIRouter(prefix="/sparql", tags=["sparql"])
 
@@ -53,7 +56,7 @@ _RESULTS = {
 }
 
 
-async def _answer(request: Request, service, authorised: bool) -> Response:
+async def _answer(request: Request, service: Service, authorised: bool) -> Response:
     body = await request.body()
     parsed = parse_request(
         request.method,
@@ -64,7 +67,11 @@ async def _answer(request: Request, service, authorised: bool) -> Response:
     )
     endpoint_url = str(request.url.replace(query=""))
     answer = await run_in_threadpool(
-        service.sparql.handle, parsed, authorised=authorised, endpoint_url=endpoint_url
+        sparql_protocol.answer,
+        service.sparql,
+        parsed,
+        authorised=authorised,
+        endpoint_url=endpoint_url,
     )
     return Response(answer.body, status_code=answer.status, media_type=answer.media_type,
                     headers={**answer.headers, "Vary": "Accept"})  # fmt: skip

@@ -34,7 +34,5 @@ def operator_page(service: ServiceDep, settings: SettingsDep) -> HTMLResponse:
         example_options=_options(service.examples()),
         benchmark_options=_options(service.benchmark_cases()),
         token_required="true" if settings.token else "false",
-        disruptions="true" if service.disruptions_available() else "false",
-        disruption_disabled="" if service.disruptions_available() else "disabled",
     )
     return HTMLResponse(page)

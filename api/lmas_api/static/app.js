@@ -338,7 +338,7 @@ async function tick() {
       document.body.dataset.simulation = s.state;
       await refreshGantt(s.configured ? s : null);
       if (s.configured) await refreshHolons();
-      if (document.body.dataset.disruptions === "true") await refreshDisruptions();
+      await refreshDisruptions();
     }
   } finally {
     busy = false;
@@ -350,9 +350,6 @@ function init() {
     $("token-box").hidden = false;
     $("token").value = sessionStorage.getItem("lmas-token") || "";
     $("token").addEventListener("change", () => sessionStorage.setItem("lmas-token", $("token").value));
-  }
-  if (document.body.dataset.disruptions !== "true") {
-    $("disruption-status").textContent = "Failure injection arrives with the disruption service; it is not available on this server yet.";
   }
   $("disruption-form").addEventListener("submit", injectFailure);
   api("GET", "/knowledge/summary").then((res) => { if (res.ok) showCase(res); });

@@ -54,32 +54,34 @@ def test_the_contract_holds_on_the_copy_the_next_tests_break(copy_of_the_code: P
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_a_knowledge_module_importing_the_application_breaks_the_layers(
-    copy_of_the_code: Path,
+@pytest.mark.parametrize(
+    ("module", "line", "broken"),
+    [
+        (  # the knowledge layer reaching up into the application
+            "lmas_kg/knowledge/store.py",
+            "import lmas_kg.service  # noqa",
+            "entry points -> application -> engines -> knowledge BROKEN",
+        ),
+        (  # a domain engine knowing the web framework
+            "lmas_kg/holons/bus.py",
+            "import fastapi  # noqa",
+            "only the entry points know the web framework BROKEN",
+        ),
+        (  # the API calling the planner instead of the service
+            "api/lmas_api/deps.py",
+            "import lmas_kg.planning.scheduler  # noqa",
+            "the API never talks to a solver or an engine directly BROKEN",
+        ),
+    ],
+)
+def test_a_forbidden_import_breaks_the_contract(
+    copy_of_the_code: Path, module: str, line: str, broken: str
 ) -> None:
-    _append(copy_of_the_code / "lmas_kg/knowledge/store.py", "import lmas_kg.service  # noqa")
+    _append(copy_of_the_code / module, line)
     result = _lint_imports(copy_of_the_code)
     assert result.returncode != 0
-    assert "entry points -> application -> engines -> knowledge BROKEN" in result.stdout
-    assert "lmas_kg.knowledge.store -> lmas_kg.service" in result.stdout
-
-
-def test_an_engine_importing_the_web_framework_breaks_the_contract(
-    copy_of_the_code: Path,
-) -> None:
-    _append(copy_of_the_code / "lmas_kg/holons/bus.py", "import fastapi  # noqa")
-    result = _lint_imports(copy_of_the_code)
-    assert result.returncode != 0
-    assert "only the entry points know the web framework BROKEN" in result.stdout
-
-
-def test_the_api_calling_the_planner_directly_breaks_the_contract(
-    copy_of_the_code: Path,
-) -> None:
-    _append(copy_of_the_code / "api/lmas_api/deps.py", "import lmas_kg.planning.scheduler  # noqa")
-    result = _lint_imports(copy_of_the_code)
-    assert result.returncode != 0
-    assert "the API never talks to a solver or an engine directly BROKEN" in result.stdout
+    assert broken in result.stdout
+    assert " 1 broken" in result.stdout  # that contract and no other
 
 
 def _import_cycles(graph: grimp.ImportGraph) -> list[list[str]]:

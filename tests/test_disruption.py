@@ -331,3 +331,52 @@ def test_inject_failure_from_the_api_and_the_cli(case_dir, tmp_path):
     assert {"unit", "station", "at_s", "strategy", "chosen_by", "predicted",
             "handling_duration_s", "replacement"} <= set(d)  # fmt: skip
     assert d["replacement"] == "rt1_SPARE_1"
+
+
+H7 = FIXTURES / "disruption_h7"  # the generator's h7 (seed 0) and a 15 s plan of it
+H7_SCHEDULE = FIXTURES / "disruption_h7_schedule.json"
+
+
+def test_a_station_whose_unit_is_promised_to_a_later_kept_one_takes_no_new_work(monkeypatch):
+    # rt1_4 fails at the end of AH-1-OP-A_3_9 (20 397 s). SH_26 at [0, 1] still runs
+    # AH-0-OP-A_3_7 (to 20 769.3); its unit rt1_1 is also in SH_35 at [1, 0], kept by the
+    # re-plan (an assembly is on its way there) with rt1_1's move to it (20 799.3) as
+    # history. The planner counts units by type only: it could put new work on SH_26 past
+    # 20 799.3, rt1_1 in two stations at once; in the execution rt1_1 then waits for SH_26 to
+    # be RESOLVED (equipment_can_move.rq), SH_35 for rt1_1, SH_26 for work that needs SH_35:
+    # the run stopped after 56 of the 107 operations.
+    import lmas_kg.planning.scheduler as scheduler
+
+    real_plan, asked = scheduler.plan, []
+
+    def plan(case, **kw):
+        answer = real_plan(case, **kw)
+        asked.append((kw["state"], answer))
+        return answer
+
+    monkeypatch.setattr(scheduler, "plan", plan)
+    store = KnowledgeStore()
+    case = load_case(store, H7)
+    schedule = Schedule.read(H7_SCHEDULE)
+    rec = run_schedule(
+        store,
+        case,
+        schedule,
+        failures=[parse_failure("rt1_4@AH-1-OP-A_3_9:REORGANIZATION")],
+        disruption={"replan_limit_s": 2.0, "charge_s": 10.0, "threads": 2},
+    )
+    ((state, answer),) = asked
+    sh26, sh35 = state.stations["SH_26"], state.stations["SH_35"]
+    assert "rt1_1" in sh26.equipment and "rt1_1" in sh35.equipment
+    assert sh26.dissolve_s is None and not sh26.accepts_new_work
+    assert sh35.accepts_new_work  # the last kept station of its units takes work
+    assert check_schedule(case, answer, allow_spares=True) == []
+    new_sh26 = next(s for s in answer.stations if s.id == "SH_26")
+    assert new_sh26.dissolve_s == pytest.approx(20769.3, abs=0.1)
+    # the run goes to the end: every operation once, valid, every order done
+    assert check_schedule(case, rec.executed, allow_spares=True) == []
+    ids = [o.id for o in rec.executed.operations]
+    assert sorted(ids) == sorted(o.id for o in schedule.operations)
+    assert rec.executed_completion_s is not None
+    snap = hms.snapshot(store)
+    assert {v.state for v in snap.values() if v.kind == "OrderHolon"} == {"DONE"}

@@ -15,11 +15,12 @@ from lmas_kg.generator.cases import benchmark_case
 from lmas_kg.generator.generate import generate
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.checker import check_schedule
+from lmas_kg.planning.cpsat import realised_or_none, tighten
 from lmas_kg.planning.greedy import greedy, greedy_exact
 from lmas_kg.planning.instance import Instance
 from lmas_kg.planning.problem import PlanningProblem, PlanningState
 from lmas_kg.planning.progress import Progress
-from lmas_kg.planning.realise import realise
+from lmas_kg.planning.realise import Unrealisable, realise
 from lmas_kg.planning.scheduler import plan
 from lmas_kg.planning.slot_model import PlanningModel
 from lmas_kg.planning.slot_pool import exact_in_ticks, map_hint, slot_pool
@@ -256,3 +257,21 @@ def test_the_exact_list_scheduler_gives_valid_plans_on_a_generated_case() -> Non
         sol = greedy_exact(inst, rng, **kw)
         assert sol is not None and sol.unit_seq is not None
         _valid(case, realise(inst, sol).schedule)
+
+
+def test_a_candidate_that_cannot_have_exact_times_is_dropped_not_fatal():
+    """A re-plan's candidates are timed with travel allowances; one whose stations set up
+    before their units can be there is dropped with a note, not the end of the search."""
+    case = Case.from_json_files(read_json_files(FIXTURES / "planning_case8"), name="case8")
+    inst = Instance.build(PlanningProblem.from_case(case))
+    sol = greedy(inst)
+    assert sol is not None and realise(inst, sol).schedule.operations
+    too_early = copy.deepcopy(sol)
+    for st in too_early.stations:
+        st.setup = 0  # no unit leaves the resource area before 0
+    with pytest.raises(Unrealisable):
+        realise(inst, too_early)
+    notes: list[str] = []
+    assert realised_or_none(inst, too_early, notes) is None
+    assert notes and notes[0].startswith("a restart's plan dropped")
+    assert tighten(inst, too_early, 1.0, 1, None) is None

@@ -111,3 +111,10 @@ def test_writing_through_an_ended_transaction_is_an_error():
     with pytest.raises(StoreError):
         unit.update(_insert("late"))
     assert _knowledge(store) == set()
+
+
+def test_an_update_declaring_its_own_prefix_is_refused_inside_a_transaction():
+    store = KnowledgeStore()
+    with pytest.raises(StoreError, match="declares no PREFIX"), store.transaction() as unit:
+        unit.update("PREFIX ex: <https://example.org/> INSERT DATA { ex:a ex:p 1 }")
+    assert _knowledge(store) == set()

@@ -12,25 +12,12 @@ from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.engine import Execution
 
 
-def execution_of(engine_or_run: Any) -> Execution:
-    """The execution itself, or the one an object holds as `execution`, `ex` or `engine`
-    (e.g. the service's live simulation)."""
-    if isinstance(engine_or_run, Execution):
-        return engine_or_run
-    for name in ("execution", "ex", "engine"):
-        inner = getattr(engine_or_run, name, None)
-        if isinstance(inner, Execution):
-            return inner
-    raise TypeError(f"no execution in {engine_or_run!r}")
-
-
 def switch_mechanism(
-    engine_or_run: Any, schedule: Schedule | None = None, **options: Any
+    ex: Execution, schedule: Schedule | None = None, **options: Any
 ) -> SwitchMechanism:
     """The execution's switch mechanism holon, created on first use (`options`: those of
     `SwitchMechanism`, e.g. `replan_limit_s`, `charge_s`); `schedule` defaults to the plan
     in the plan graph."""
-    ex = execution_of(engine_or_run)
     smh: SwitchMechanism | None = ex.disruptions
     if smh is None:
         if schedule is None:
@@ -42,7 +29,7 @@ def switch_mechanism(
 
 
 def inject_failure(
-    engine_or_run: Any,
+    ex: Execution,
     unit: str,
     at: float | str | None = None,
     strategy: str = "AUTO",
@@ -58,8 +45,8 @@ def inject_failure(
     """
     at_s, operation = parse_when(at)
     if operation is None:
-        now = execution_of(engine_or_run).clock.now
+        now = ex.clock.now
         at_s = now if at_s is None else max(at_s, now)
     spec = FailureSpec(unit, at_s, operation, strategy.upper())
-    switch_mechanism(engine_or_run, **options).add(spec)
+    switch_mechanism(ex, **options).add(spec)
     return spec

@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 
-from lmas_kg.disruption.plan_store import put_in_force, store_plan
 from lmas_kg.disruption.run import (
     EQUIPMENT,
     LOCAL_FIX,
@@ -183,10 +182,7 @@ def _give_the_spare_the_place(smh: SwitchHolon, ctx: Handling, spare: str) -> No
             PlannedMove(spare, st_id, spare_cell, (cell[0], cell[1]), now, now + trip)
         )
         moves.append(ns.instance_iri("equipment-move", f"fix{ctx.n}-{spare}"))
-    run.revision += 1
-    run.schedule, run.move_iris, run.transport_iris = sched, moves, trs
-    store_plan(system.store, sched, moves, trs, run.superseded)
-    put_in_force(system)
+    run.adopt(system, sched, moves, trs)
 
 
 def _resetup(smh: SwitchHolon, ctx: Handling, station: str, spare: str) -> None:

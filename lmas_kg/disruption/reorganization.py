@@ -13,7 +13,7 @@ import dataclasses
 import time
 from dataclasses import dataclass
 
-from lmas_kg.disruption.plan_store import match_iris, put_in_force, store_plan
+from lmas_kg.disruption.plan_store import match_iris
 from lmas_kg.disruption.run import (
     LOCAL_FIX,
     ORDER,
@@ -23,7 +23,13 @@ from lmas_kg.disruption.run import (
     Handling,
     SwitchHolon,
 )
-from lmas_kg.disruption.state import EPS_S, as_executed, from_where_they_are, shifted
+from lmas_kg.disruption.state import (
+    EPS_S,
+    as_executed,
+    from_where_they_are,
+    handing_on,
+    shifted,
+)
 from lmas_kg.holons import equipment as equipment_rules
 from lmas_kg.holons.sparql import bound, iri, local_id, render_query
 from lmas_kg.knowledge import namespaces as ns
@@ -47,7 +53,7 @@ def replan(smh: SwitchHolon, now: float, limit_s: float) -> Replan:
 
     run, case, options = smh.run, smh.case, smh.options
     executed = as_executed(smh.ex, run.schedule, run.move_iris, run.transport_iris, now)
-    state = PlanningState.from_schedule(case, executed, now + EPS_S, run.failed)
+    state = handing_on(PlanningState.from_schedule(case, executed, now + EPS_S, run.failed))
     # no new station takes the id of one in an earlier plan: its holon has a history
     earlier = [smh.original, *(s for _, s in run.superseded)]
     named = {st.id for p in earlier for st in p.stations}
@@ -137,11 +143,8 @@ def _put_in_force(smh: SwitchHolon, plan: Schedule) -> None:
     run, now = smh.run, smh.clock.now
     executed = as_executed(smh.ex, run.schedule, run.move_iris, run.transport_iris, now)
     moves, trs = match_iris(plan, executed, run.move_iris, run.transport_iris, run.revision + 1)
-    run.revision += 1
-    run.superseded.append((f"{smh.case.name}-rev{run.revision - 1}", run.schedule))
-    run.schedule, run.move_iris, run.transport_iris = plan, moves, trs
-    store_plan(smh.system.store, plan, moves, trs, run.superseded)
-    put_in_force(smh.system)
+    run.superseded.append((f"{smh.case.name}-rev{run.revision}", run.schedule))
+    run.adopt(smh.system, plan, moves, trs)
 
 
 def finish(smh: SwitchHolon, ctx: Handling, holding: list[str]) -> None:

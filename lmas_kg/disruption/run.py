@@ -9,7 +9,7 @@ import copy
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from lmas_kg.disruption.plan_store import default_iris
+from lmas_kg.disruption.plan_store import default_iris, put_in_force, store_plan
 from lmas_kg.disruption.spec import FailureSpec
 from lmas_kg.holons.context import HolonSystem
 from lmas_kg.holons.transitions import state_iri
@@ -26,7 +26,7 @@ REORGANIZATION = "REORGANIZATION"
 STATION = {
     s: state_iri("station", s) for s in ("IN_SETUP", "IDLE", "IN_PROCESS", "PAUSED", "FAILURE")
 }
-EQUIPMENT = {s: state_iri("equipment", s) for s in ("IDLE", "IN_MOTION", "SETUP", "FAILURE")}
+EQUIPMENT = {s: state_iri("equipment", s) for s in ("IDLE", "IN_MOTION", "FAILURE")}
 ORDER = {s: state_iri("order", s) for s in ("IN_PROCESS", "PAUSED", "DONE", "IN_REPLAN")}
 
 
@@ -137,6 +137,16 @@ class RunState:
         schedule = copy.deepcopy(original)
         move_iris, transport_iris = default_iris(schedule)
         return cls(schedule, move_iris, transport_iris, list(replay))
+
+    def adopt(
+        self, system: HolonSystem, plan: Schedule, move_iris: list[str], transport_iris: list[str]
+    ) -> None:
+        """`plan` is the plan in force from now on: the next revision, written to the plan
+        graph beside the superseded ones and handed to the running holons."""
+        self.revision += 1
+        self.schedule, self.move_iris, self.transport_iris = plan, move_iris, transport_iris
+        store_plan(system.store, plan, move_iris, transport_iris, self.superseded)
+        put_in_force(system)
 
 
 class SwitchHolon(Protocol):

@@ -46,6 +46,13 @@ class FailureSpec:
         return f"{self.unit}@{at}:{self.strategy}"
 
 
+def parse_strategy(text: str | None) -> str:
+    """A strategy's name as written by a person: any case, `LF`, `RO` or `REORG` for short,
+    AUTO when none is given. Not checked here: `FailureSpec` refuses an unknown one."""
+    name = (text or "").strip().upper() or "AUTO"
+    return _ALIASES.get(name, name)
+
+
 def parse_when(at: float | str | None) -> tuple[float | None, str | None]:
     """When a failure happens, as (simulated time, operation): `None` or "now" is
     (None, None), a number or "t=SECONDS" is (that time, None), any other text is the id of
@@ -75,8 +82,9 @@ def parse_failure(text: str) -> FailureSpec:
     if not sep or not unit or not rest:
         raise FailureSpecError(f"cannot read failure {text!r} (UNIT@OPERATION:STRATEGY)")
     where, _, strategy = rest.partition(":")
-    strategy = strategy.strip().upper() or "AUTO"
-    strategy = _ALIASES.get(strategy, strategy)
+    if not where.strip():
+        raise FailureSpecError(f"cannot read failure {text!r} (UNIT@OPERATION:STRATEGY)")
+    strategy = parse_strategy(strategy)
     try:
         at_s, operation = parse_when(where)
     except FailureSpecError as exc:

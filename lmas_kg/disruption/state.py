@@ -16,6 +16,7 @@ of the form new >= frozen.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Sequence
 
 from lmas_kg.holons.sparql import bound, render, value
@@ -107,6 +108,32 @@ def as_executed(
     out.makespan_s = max(ends) if ends else None
     out.status = "executing"
     return out
+
+
+def handing_on(state: PlanningState) -> PlanningState:
+    """`state` with every standing station whose unit the state has already promised to a
+    later kept station taking no new work: it dissolves when its frozen work ends, as the
+    plan in force had it, so the unit can leave for the next one. The planner counts units
+    by type only (and the unit's move to the later station is history, fixed), so new work
+    there could keep the unit past the later station's setup: the unit would be in two
+    stations at once (checker rule `unit-double-booked`), and in the execution it waits for
+    the earlier station to be RESOLVED (`equipment_can_move.rq`) while that station waits
+    for work that needs the later one, which never forms."""
+    kept = state.stations
+    later_of: dict[str, float] = {}  # unit -> setup start of its latest kept station
+    for fs in kept.values():
+        for u in fs.equipment:
+            later_of[u] = max(later_of.get(u, fs.setup_start_s), fs.setup_start_s)
+    closed = {
+        sid: dataclasses.replace(fs, accepts_new_work=False)
+        for sid, fs in kept.items()
+        if fs.dissolve_s is None
+        and fs.accepts_new_work
+        and any(later_of[u] > fs.setup_start_s for u in fs.equipment)
+    }
+    if not closed:
+        return state
+    return dataclasses.replace(state, stations={**kept, **closed})
 
 
 def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:

@@ -188,11 +188,6 @@ class SwitchMechanism:
         return self.run.waiting
 
     @property
-    def decisions(self) -> list[Decision]:
-        """The decisions made in this run."""
-        return self.run.decisions
-
-    @property
     def decisions_to_keep(self) -> list[Decision]:
         """What a restart must replay: this run's decisions, or those it is still replaying."""
         made = self.run.decisions

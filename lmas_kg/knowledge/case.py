@@ -4,6 +4,9 @@ This module only converts between already shape-checked JSON and these objects;
 checking the JSON shape is `knowledge.json_shape`'s job, and the RDF mapping is
 `knowledge.mapping`'s. Fields a file carries beyond the contract are kept in `extra`
 and written back unchanged.
+
+One piece (about 500 lines): one small frozen dataclass per JSON object of the seven files,
+each with its `from_json`/`to_json`, read side by side with docs/inputs.md.
 """
 
 from __future__ import annotations

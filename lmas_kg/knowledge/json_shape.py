@@ -14,10 +14,9 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Mapping
 from typing import Any
 
-from lmas_kg.knowledge.case import EQUIPMENT_KINDS, FILES
+from lmas_kg.knowledge.case import EQUIPMENT_KINDS
 from lmas_kg.knowledge.violations import Violation, pointer
 
 ID_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_.-]*$")
@@ -50,17 +49,6 @@ def parse_json(file: str, text: str | bytes) -> tuple[Any, list[Violation]]:
         return None, [
             Violation(file, where, "json-syntax", f"The file is not valid JSON: {exc.msg}.")
         ]
-
-
-def check_files(files: Mapping[str, Any]) -> list[Violation]:
-    """Every shape violation of the parsed files; a file absent from `files` is reported."""
-    out: list[Violation] = []
-    for name in FILES:
-        if name not in files:
-            out.append(missing_file(name))
-        else:
-            out.extend(check_file(name, files[name]))
-    return out
 
 
 def check_file(name: str, content: Any) -> list[Violation]:

@@ -12,6 +12,9 @@ positions, cells by row then column, an operation's parts by id).
 
 `map_case` also returns where each node and each value came from (file and JSON
 pointer), so that a SHACL result can be told back to the person in terms of their files.
+
+One piece (over 500 lines): the two directions of one mapping, file by file, so that a
+change to a field is made on both sides in one place.
 """
 
 from __future__ import annotations

@@ -24,10 +24,6 @@ def ontology_file(name: str) -> Path:
     return knowledge_dir("holontology") / name
 
 
-def shapes_file(name: str) -> Path:
-    return knowledge_dir("shapes") / name
-
-
 @cache
 def query(path: str) -> str:
     """The text of a SPARQL file, e.g. `query("competency/a_transport.rq")`."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import re
 import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -24,6 +25,9 @@ ONTOLOGY_FILES = ("flermo.ttl", "hollonto.ttl", "holontology.ttl")
 
 Row = dict[str, ox.NamedNode | ox.BlankNode | ox.Literal | None]
 Object = ox.NamedNode | ox.BlankNode | ox.Literal | ox.Triple
+
+
+_DECLARES = re.compile(r"\s*(PREFIX|BASE)\b", re.IGNORECASE)
 
 
 class StoreError(RuntimeError):
@@ -70,14 +74,6 @@ class KnowledgeStore:
         return bool(
             self._store.query(ns.SPARQL_PREFIXES + "\n" + query, use_default_graph_as_union=union)
         )
-
-    def construct(self, query: str, *, union: bool = True) -> list[ox.Triple]:
-        triples = self._store.query(
-            ns.SPARQL_PREFIXES + "\n" + query, use_default_graph_as_union=union
-        )
-        if not isinstance(triples, ox.QueryTriples):
-            raise TypeError("construct() runs a CONSTRUCT or DESCRIBE query")
-        return list(triples)
 
     def raw_query(
         self, query: str, **options: Any
@@ -163,6 +159,11 @@ class KnowledgeStore:
             return False
         if self._ended:
             raise StoreError("a write through a unit of work (transaction) that has ended")
+        if _DECLARES.match(sparql):
+            raise StoreError(
+                "an update inside a unit of work (transaction) declares no PREFIX or BASE of "
+                "its own: the store declares its prefixes once for the whole unit"
+            )
         self._staged.append(sparql)
         return True
 

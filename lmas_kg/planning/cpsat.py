@@ -22,7 +22,7 @@ from lmas_kg.planning.greedy import best_greedy, grasp, greedy
 from lmas_kg.planning.instance import Instance, Solution
 from lmas_kg.planning.problem import PlanningProblem, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
-from lmas_kg.planning.realise import Realised, realise, realise_fixed
+from lmas_kg.planning.realise import Realised, Unrealisable, realise, realise_fixed
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.planning.slot_model import PlanningModel
 from lmas_kg.planning.slot_pool import (
@@ -97,8 +97,8 @@ def search(
     )
     hint, pool, runs = grasp(inst, hint, rng, grasp_end, tracker)
     for cand in pool:
-        sched = realise(inst, cand).schedule
-        if _ms(sched) < _ms(best_sched) - 1e-9:
+        sched = realised_or_none(inst, cand, notes)
+        if sched is not None and _ms(sched) < _ms(best_sched) - 1e-9:
             best, best_sched = cand, sched
     notes.append(f"restarts: {runs} runs, best {_ms(best_sched):.1f} s")
     open_ops = problem.open_operations
@@ -133,13 +133,14 @@ def search(
         pool = [_best_of(pool[0], more[0]), *([ex] if ex is not None else [])]
         notes.append(f"cp-sat stalled; {runs2} more restarts")
         for cand in pool:
-            sched = realise(inst, cand).schedule
-            if _ms(sched) < _ms(best_sched) - 1e-9:
+            sched = realised_or_none(inst, cand, notes)
+            if sched is not None and _ms(sched) < _ms(best_sched) - 1e-9:
                 best, best_sched = cand, sched
-    if sol is not None:
-        r = realise(inst, sol)
-        if _ms(r.schedule) <= _ms(best_sched) + 1e-9:
-            best, best_sched = sol, r.schedule
+    cp_sched = None if sol is None else realised_or_none(inst, sol, notes)
+    if cp_sched is None:
+        sol = None
+    elif sol is not None and _ms(cp_sched) <= _ms(best_sched) + 1e-9:
+        best, best_sched = sol, cp_sched
     # exact travel: fix unit sequences and cells, re-optimise timing and assignment, for
     # the CP plan (the most slack in its allowances) and the best exact-greedy plan
     tracker.set_phase("exact-travel")
@@ -165,6 +166,18 @@ def search(
         tracker.best_solution_s,
         notes + ([] if not optimal else ["restricted model solved to optimality"]),
     )
+
+
+def realised_or_none(inst: Instance, cand: Solution, notes: list[str]) -> Schedule | None:
+    """A candidate plan (a restart's, the CP-SAT model's) with exact times, or None (noted)
+    when it cannot have them: planned from a state (a re-plan), its travel allowances may
+    time a unit tighter than its exact trip, and one such candidate must not end the search;
+    the others (at least the greedy plan it started from) go on."""
+    try:
+        return realise(inst, cand).schedule
+    except Unrealisable as exc:
+        notes.append(f"a restart's plan dropped: {exc}")
+        return None
 
 
 def _ms(schedule: Schedule) -> float:
@@ -254,8 +267,12 @@ def tighten(
     seed: int = 0,
 ) -> tuple[Solution, Schedule] | None:
     """Re-optimise with each station's cell and each unit's station sequence fixed, the
-    travel allowances replaced by exact unit travel (op assignment and timing stay free)."""
-    r = realise(inst, sol)
+    travel allowances replaced by exact unit travel (op assignment and timing stay free).
+    None when nothing better is found, or `sol` cannot have exact times to start from."""
+    try:
+        r = realise(inst, sol)
+    except Unrealisable:
+        return None
     slots: list[Slot] = []
     for i, st in enumerate(sol.stations):
         slots.append(Slot(i, st.kind, (st.cell,), st.frozen_id))

@@ -29,6 +29,11 @@ class Realised:
     transporter_of: dict[str, str] = field(default_factory=dict)  # destination op -> id
 
 
+class Unrealisable(RuntimeError):
+    """A solution whose stations, units or transports cannot be given exact times: a unit
+    cannot reach its station by its setup, or no unit or transporter is free."""
+
+
 def realise(
     inst: Instance,
     sol: Solution,
@@ -153,7 +158,7 @@ def realise(
         if given is not None and y in given:
             free = [t for t in free if t == given[y]]
         if not free:
-            raise RuntimeError(f"no free transporter for {asm} at {start} s")
+            raise Unrealisable(f"no free transporter for {asm} at {start} s")
         t = min(free, key=lambda t: (prob.cells_apart(tr_pos[t], cx), tr_free[t], t))
         used_by[y] = t
         end = start + prob.travel_s(cx, cy, tr_speed[t])
@@ -218,7 +223,7 @@ def _colour_units(
                 <= setup_s + 1e-9
             ]
             if len(cands) < n:
-                raise RuntimeError(f"no free {e} unit for a {st.kind} station at {setup_s} s")
+                raise Unrealisable(f"no free {e} unit for a {st.kind} station at {setup_s} s")
             cands.sort(key=lambda u: (prob.cells_apart(unit_pos[u], st.cell), unit_free[u], u))
             chosen.extend(cands[:n])
         for u in chosen:
@@ -252,7 +257,7 @@ def _follow_units(
                 setup_s = seconds(st.setup)
                 travel = prob.travel_s(pos, st.cell, u.speed_m_s)
                 if setup_s - travel < free - 1e-9:
-                    raise RuntimeError(f"{u_id} cannot reach station #{i} in time")
+                    raise Unrealisable(f"{u_id} cannot reach station #{i} in time")
                 moves.append(PlannedMove(u_id, f"#{i}", pos, st.cell, setup_s - travel, setup_s))
                 station_units[i].append(u_id)
             pos, free = st.cell, dissolve_s[i]
@@ -263,5 +268,5 @@ def realise_fixed(inst: Instance, sol: Solution, unit_seq: dict[str, list[int]])
     """Like `realise`, but units follow the given station sequences (exact travel)."""
     try:
         return realise(inst, sol, unit_sequences=unit_seq).schedule
-    except RuntimeError:
+    except Unrealisable:
         return None

@@ -13,7 +13,7 @@ from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.errors import Conflict, NotFound, ServiceError
 from lmas_kg.service.live_simulation import Simulation
-from lmas_kg.service.records import record_simulation, simulation_record
+from lmas_kg.service.records import load_simulation_state, save_simulation_state
 from lmas_kg.service.views import Views
 
 log = logging.getLogger(__name__)
@@ -136,13 +136,13 @@ class ExecutionControl:
         The replay rewrites the execution graph from the start, so the time it replays to
         is recorded first: a crash during the replay leaves a shorter graph, and the next
         start still replays up to the original time."""
-        saved = simulation_record(self._store)
+        saved = load_simulation_state(self._store)
         if not saved or not saved.get("active"):
             return
         last = self._views.latest_events(limit=1)
         target = max([float(saved.get("time_s") or 0.0)] + [float(e["time_s"]) for e in last])
         try:
-            record_simulation(self._store, {**saved, "time_s": target})
+            save_simulation_state(self._store, {**saved, "time_s": target})
             self._simulation.resume(saved, target)
         except (ServiceError, LookupError) as exc:
             log.warning("the previous simulation cannot be resumed: %s", exc)

@@ -41,7 +41,7 @@ from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.orders import Orders
 from lmas_kg.service.planning_queue import PlanningQueue
 from lmas_kg.service.plans import Plans
-from lmas_kg.service.records import record_simulation
+from lmas_kg.service.records import save_simulation_state
 from lmas_kg.service.system_knowledge import SystemKnowledge
 from lmas_kg.service.views import Views
 
@@ -53,7 +53,7 @@ class Service:
         self.store = store
         self.config = config or ServiceConfig()
         self.sparql = SparqlEndpoint(store, self.config.sparql)
-        self.simulation = Simulation(store, functools.partial(record_simulation, store))
+        self.simulation = Simulation(store, functools.partial(save_simulation_state, store))
         self.simulation.disruption_options = {
             "replan_limit_s": min(10.0, self.config.plan_time_limit_s),
             "threads": self.config.plan_threads,

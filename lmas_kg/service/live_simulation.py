@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
-from lmas_kg.disruption.spec import FailureSpecError, parse_when
+from lmas_kg.disruption.spec import FailureSpecError, parse_strategy, parse_when
 from lmas_kg.knowledge import loading
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -114,13 +114,17 @@ class Simulation:
             self._changed()
 
     def set_time(self, t: float) -> None:
-        with self.held(), self.lock:
+        """Forward, or backward by a replay; it runs on from there if it was running. A time
+        that cannot be reached leaves the runner stopped (not stepping a half-replayed
+        execution)."""
+        was_running = self.state == "running"
+        self._halt()
+        with self.lock:
             ex = self._ensure()
             ex.set_time(t)
-            if ex.finished:
-                self.state = "finished"
-            elif self.state != "running":
-                self.state = "paused"
+            self.state = "finished" if ex.finished else ("running" if was_running else "paused")
+            if self.state == "running":
+                self._launch()
             self._changed()
 
     def resume(self, saved: Mapping[str, Any], time_s: float) -> None:
@@ -247,8 +251,7 @@ class Simulation:
             problem = unit_problem(ex.case, unit)
             if problem is not None:
                 bad(*problem)
-            strategy = str(strategy).strip().upper()
-            strategy = {"LF": "LOCAL_FIX", "RO": "REORGANIZATION"}.get(strategy, strategy)
+            strategy = parse_strategy(str(strategy))
             if strategy not in STRATEGIES:
                 known = ", ".join(STRATEGIES)
                 bad("/strategy", "strategy-known", f"Unknown strategy {strategy!r} ({known}).")

@@ -59,7 +59,9 @@ class Orders:
                 fingerprint=fingerprint,
             )
             # the orders and their job's record in one transaction: a restarted service
-            # finds every accepted order with its job
+            # finds every accepted order with its job. `write_lock` is held until the unit
+            # is applied: what submit_orders reads (the stored orders, the next numbers)
+            # cannot change before its writes land.
             with self._store.write_lock, self._store.transaction() as unit:
                 created = loading.submit_orders(unit, content)
                 job.assemblies = [a.id for a in created]

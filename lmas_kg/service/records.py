@@ -56,11 +56,11 @@ def simulation_update(state: Mapping[str, Any]) -> str:
     return record_update(SIMULATION_CONTROL, state, "SimulationControl")
 
 
-def record_simulation(store: KnowledgeStore, state: Mapping[str, Any]) -> None:
+def save_simulation_state(store: KnowledgeStore, state: Mapping[str, Any]) -> None:
     """Record the simulation's control state (on every command: a restart resumes it)."""
     store.update(simulation_update(state))
 
 
-def simulation_record(store: KnowledgeStore) -> dict[str, Any] | None:
+def load_simulation_state(store: KnowledgeStore) -> dict[str, Any] | None:
     """The simulation's control state as last recorded, or None."""
     return read_record(store, SIMULATION_CONTROL)

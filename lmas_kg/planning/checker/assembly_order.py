@@ -5,26 +5,17 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from itertools import combinations
 
 from lmas_kg.planning.checker.context import CheckContext
 from lmas_kg.planning.checker.rules import ScheduleViolation, fmt_s
 
 
 def check_assembly_overlap(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    for asm, ops in ctx.ops_by_assembly().items():
-        for a, b in combinations(ops, 2):
-            if ctx.overlap(a.start, a.end, b.start, b.end):
-                yield ScheduleViolation(
-                    "assembly-overlap",
-                    asm,
-                    f"{a.record.id} [{a.start:g}, {a.end:g}] "
-                    f"overlaps {b.record.id} [{b.start:g}, {b.end:g}]",
-                )
+    return ctx.overlaps(ctx.ops_by_assembly, "assembly-overlap")
 
 
 def check_precedence(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    for asm, ops in ctx.ops_by_assembly().items():
+    for asm, ops in ctx.ops_by_assembly.items():
         by_type = {op.operation_type: op for op in ops}
         atype = ctx.case.assembly_type(ops[0].assembly.assembly_type)
         for first, then in atype.precedence:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from itertools import pairwise
+from itertools import combinations, pairwise
 
 from lmas_kg.knowledge.case import (
     AssemblyInstance,
@@ -78,6 +78,9 @@ class CheckContext:
     stations: dict[str, PlannedStation] = field(init=False)
     ops: list[ScheduledOp] = field(init=False)
     moves: dict[tuple[str, str], PlannedMove] = field(init=False)
+    # the operations grouped once, each group in time order (start, then end)
+    ops_by_assembly: dict[str, list[ScheduledOp]] = field(init=False)
+    ops_by_station: dict[str, list[ScheduledOp]] = field(init=False)
 
     def __post_init__(self) -> None:
         case, schedule = self.case, self.schedule
@@ -106,6 +109,10 @@ class CheckContext:
             station = self.stations.get(mv.station)
             if station is not None and mv.equipment in station.equipment:
                 self.moves.setdefault((mv.station, mv.equipment), mv)
+        self.ops_by_assembly = _in_time_order(self.ops, lambda op: op.assembly.id)
+        self.ops_by_station = _in_time_order(
+            self.ops, lambda op: None if op.station is None else op.station.id
+        )
 
     # helpers ---------------------------------------------------------------
 
@@ -123,22 +130,20 @@ class CheckContext:
     def station_type(self, station: PlannedStation | None) -> StationType | None:
         return None if station is None else self.station_types.get(station.station_type)
 
-    def ops_by_assembly(self) -> dict[str, list[ScheduledOp]]:
-        out: dict[str, list[ScheduledOp]] = defaultdict(list)
-        for op in self.ops:
-            out[op.assembly.id].append(op)
-        for ops in out.values():
-            ops.sort(key=lambda o: (o.start, o.end))
-        return out
-
-    def ops_by_station(self) -> dict[str, list[ScheduledOp]]:
-        out: dict[str, list[ScheduledOp]] = defaultdict(list)
-        for op in self.ops:
-            if op.station is not None:
-                out[op.station.id].append(op)
-        for ops in out.values():
-            ops.sort(key=lambda o: (o.start, o.end))
-        return out
+    def overlaps(
+        self, groups: dict[str, list[ScheduledOp]], rule: str
+    ) -> Iterator[ScheduleViolation]:
+        """`rule` broken by every two operations of one group (an assembly's, a station's)
+        whose intervals overlap."""
+        for key, ops in groups.items():
+            for a, b in combinations(ops, 2):
+                if self.overlap(a.start, a.end, b.start, b.end):
+                    yield ScheduleViolation(
+                        rule,
+                        key,
+                        f"{a.record.id} [{a.start:g}, {a.end:g}] "
+                        f"overlaps {b.record.id} [{b.start:g}, {b.end:g}]",
+                    )
 
     def formed(self) -> list[PlannedStation]:
         """The stations that were (or are to be) set up: all but abandoned ones."""
@@ -165,7 +170,7 @@ class CheckContext:
         """The needed transports, and the ids of legs whose two operations overlap."""
         legs: list[Leg] = []
         overlapping: set[int] = set()
-        for ops in self.ops_by_assembly().values():
+        for ops in self.ops_by_assembly.values():
             for a, b in pairwise(ops):
                 if a.station is None or b.station is None or a.station.cell == b.station.cell:
                     continue
@@ -176,3 +181,17 @@ class CheckContext:
 
 
 Check = Callable[[CheckContext], Iterator[ScheduleViolation]]
+
+
+def _in_time_order(
+    ops: list[ScheduledOp], key: Callable[[ScheduledOp], str | None]
+) -> dict[str, list[ScheduledOp]]:
+    """The operations grouped by `key` (None: in no group), each group by start, then end."""
+    out: dict[str, list[ScheduledOp]] = defaultdict(list)
+    for op in ops:
+        group = key(op)
+        if group is not None:
+            out[group].append(op)
+    for group_ops in out.values():
+        group_ops.sort(key=lambda o: (o.start, o.end))
+    return dict(out)

@@ -111,7 +111,7 @@ def check_station_ready(ctx: CheckContext) -> Iterator[ScheduleViolation]:
 
 
 def check_station_window(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    for st_id, ops in ctx.ops_by_station().items():
+    for st_id, ops in ctx.ops_by_station.items():
         st = ctx.stations[st_id]
         for op in ops:
             if ctx.before(op.start, st.ready_s):
@@ -123,7 +123,7 @@ def check_station_window(ctx: CheckContext) -> Iterator[ScheduleViolation]:
 
 
 def check_station_abandoned(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    by_station = ctx.ops_by_station()
+    by_station = ctx.ops_by_station
     for st in ctx.stations.values():
         if "abandoned" in st.extra and by_station.get(st.id):
             ops = ", ".join(op.record.id for op in by_station[st.id])
@@ -133,7 +133,7 @@ def check_station_abandoned(ctx: CheckContext) -> Iterator[ScheduleViolation]:
 
 
 def check_station_dissolve(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    by_station = ctx.ops_by_station()
+    by_station = ctx.ops_by_station
     for st in ctx.stations.values():
         last = max((op.end for op in by_station.get(st.id, [])), default=st.ready_s)
         last = max(last, st.ready_s)
@@ -147,15 +147,7 @@ def check_station_dissolve(ctx: CheckContext) -> Iterator[ScheduleViolation]:
 
 
 def check_station_overlap(ctx: CheckContext) -> Iterator[ScheduleViolation]:
-    for st_id, ops in ctx.ops_by_station().items():
-        for a, b in combinations(ops, 2):
-            if ctx.overlap(a.start, a.end, b.start, b.end):
-                yield ScheduleViolation(
-                    "station-overlap",
-                    st_id,
-                    f"{a.record.id} [{a.start:g}, {a.end:g}] "
-                    f"overlaps {b.record.id} [{b.start:g}, {b.end:g}]",
-                )
+    return ctx.overlaps(ctx.ops_by_station, "station-overlap")
 
 
 def check_cell_allowed(ctx: CheckContext) -> Iterator[ScheduleViolation]:

@@ -71,7 +71,7 @@ def _transport_name(tr: PlannedTransport) -> str:
 def _gaps(ctx: CheckContext) -> list[tuple[ScheduledOp, ScheduledOp]]:
     """Every pair of consecutive operations of an assembly, both on known stations."""
     out = []
-    for ops in ctx.ops_by_assembly().values():
+    for ops in ctx.ops_by_assembly.values():
         for a, b in pairwise(ops):
             if a.station is not None and b.station is not None:
                 out.append((a, b))

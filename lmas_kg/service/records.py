@@ -1,6 +1,8 @@
 """The service's own records: JSON documents in the service graph (a planning job, the
-simulation's control state), each written in the same transaction as what it describes, so
-that a restarted service finds them as the store does."""
+simulation's control state), so that a restarted service finds them in the store. An accepted
+order's job record is written in the same transaction as the order; the control state and a
+job's later status are written after what they describe (the facade's docstring says what a
+crash between the two loses)."""
 
 from __future__ import annotations
 

@@ -21,9 +21,10 @@ import rdflib
 from lmas_kg.disruption import FailureSpecError, inject_failure, parse_failure
 from lmas_kg.disruption.record import build_disruption_record
 from lmas_kg.holons import hms
-from lmas_kg.holons.sparql import iri, render, render_query
+from lmas_kg.holons.sparql import render
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.loading import load_case
+from lmas_kg.knowledge.query_files import iri, render_query
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.plan_graph import store_schedule

@@ -24,9 +24,9 @@ from lmas_kg.disruption.run import (
     unit_iri,
 )
 from lmas_kg.holons import equipment as equipment_rules
-from lmas_kg.holons.sparql import iri, render_query
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.query_files import iri, render_query
 from lmas_kg.planning.schedule import PlannedMove
 from lmas_kg.simulation.physics import cell_of
 

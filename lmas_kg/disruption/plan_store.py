@@ -20,9 +20,9 @@ import pyoxigraph as ox
 from lmas_kg.holons import broker
 from lmas_kg.holons.bus import PlannedTimeReached
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import bound, dbl, iri, render_query, text
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import bound, dbl, iri, render_query, text
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import schedule_to_triples
 from lmas_kg.planning.schedule import PlannedTransport, Schedule

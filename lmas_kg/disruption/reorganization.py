@@ -31,8 +31,8 @@ from lmas_kg.disruption.state import (
     shifted,
 )
 from lmas_kg.holons import equipment as equipment_rules
-from lmas_kg.holons.sparql import bound, iri, local_id, render_query
 from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import bound, iri, local_id, render_query
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import Schedule
 

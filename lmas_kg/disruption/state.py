@@ -19,9 +19,10 @@ import copy
 import dataclasses
 from collections.abc import Sequence
 
-from lmas_kg.holons.sparql import bound, render, value
+from lmas_kg.holons.sparql import render
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case, EquipmentUnit
+from lmas_kg.knowledge.query_files import bound, value
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.schedule import Cell, PlannedTransport, Schedule
 from lmas_kg.simulation.engine import Execution

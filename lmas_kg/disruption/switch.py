@@ -47,18 +47,18 @@ from lmas_kg.disruption.run import (
 from lmas_kg.disruption.spec import FailureSpec, check_failure
 from lmas_kg.holons.bus import ProcessingDone, SetupDone
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import (
+from lmas_kg.holons.sparql import render
+from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import (
     bound,
     dbl,
     integer,
     iri,
     local_id,
-    render,
     render_query,
     text,
     value,
 )
-from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.clock import Clock

@@ -17,9 +17,9 @@ from lmas_kg.holons.context import (
     LocalStation,
     LocalTransport,
 )
-from lmas_kg.holons.sparql import bound, iri, number
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge.namespaces import HOL
+from lmas_kg.knowledge.query_files import bound, iri, number
 
 
 def read_local_schedules(system: HolonSystem) -> LocalSchedules:

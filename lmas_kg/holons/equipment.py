@@ -20,8 +20,9 @@ from lmas_kg.holons.bus import (
     StateChanged,
 )
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import bound, dbl, iri, render
+from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import state_iri
+from lmas_kg.knowledge.query_files import bound, dbl, iri
 
 EPS = 1e-9
 EQUIPMENT_IDLE = state_iri("equipment", "IDLE")

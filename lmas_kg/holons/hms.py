@@ -7,9 +7,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import bound, render, value
+from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import state_iri, state_name
 from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import bound, value
 from lmas_kg.knowledge.store import KnowledgeStore
 
 

@@ -13,8 +13,8 @@ from collections.abc import Iterable
 from lmas_kg.holons import part
 from lmas_kg.holons.bus import PlannedTimeReached, ProcessingDone, StateChanged
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import bound, dbl, iri, iris
 from lmas_kg.holons.transitions import state_iri
+from lmas_kg.knowledge.query_files import bound, dbl, iri, iris
 
 EPS = 1e-9
 STATION_IDLE = state_iri("station", "IDLE")

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from lmas_kg.holons.bus import SimulationStarted
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import bound, iri
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge.namespaces import HOL
+from lmas_kg.knowledge.query_files import bound, iri
 
 
 def under_process(system: HolonSystem, holon: str, op_id: str) -> None:

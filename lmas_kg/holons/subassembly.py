@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from lmas_kg.holons.bus import PlannedTimeReached, ProcessingDone, StateChanged, TransportDone
 from lmas_kg.holons.context import HolonSystem
-from lmas_kg.holons.sparql import dbl, iri
 from lmas_kg.holons.transitions import state_iri
+from lmas_kg.knowledge.query_files import dbl, iri
 
 EPS = 1e-9
 SUB_IDLE = state_iri("sub-assembly", "IDLE")

@@ -15,8 +15,9 @@ from collections.abc import Callable, Iterable
 import pyoxigraph as ox
 
 from lmas_kg.holons.bus import MessageBus, StateChanged
-from lmas_kg.holons.sparql import bound, dbl, integer, iri, render, text
+from lmas_kg.holons.sparql import render
 from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import bound, dbl, integer, iri, text
 from lmas_kg.knowledge.store import KnowledgeStore
 
 #: holon kind -> the prefix of its states' local names in HOLLONTO

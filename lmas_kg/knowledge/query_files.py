@@ -1,8 +1,8 @@
-"""Running the parameterised SPARQL files of `queries/`.
+"""Running the parameterised SPARQL files of `queries/`, for every layer.
 
 A query names its parameters as `$name` variables; `render_query` substitutes each given one
 by an RDF term (a SPARQL `$x` left unbound stays a variable, so every file is valid SPARQL
-on its own); `render` is its short form for the holons' own `queries/holons/`. Terms are
+on its own). Terms are
 written with `iri`, `dbl`, `text`, `integer`, and lists of IRIs (for `VALUES`) with `iris`;
 answers are read with `value` (a binding that may be missing), `bound` and `number`.
 """
@@ -46,11 +46,6 @@ def render_query(path: str, **params: str) -> str:
     bound."""
     body = query(f"{path}.rq")
     return _PARAM.sub(lambda m: params.get(m.group(1), m.group(0)), body)
-
-
-def render(name: str, **params: str) -> str:
-    """The text of `queries/holons/<name>.rq` with its `$parameters` bound."""
-    return render_query(f"holons/{name}", **params)
 
 
 def value(term: ox.NamedNode | ox.BlankNode | ox.Literal | None) -> str | None:

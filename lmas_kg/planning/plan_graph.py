@@ -13,6 +13,7 @@ from collections.abc import Iterator
 import pyoxigraph as ox
 
 from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.knowledge.query_files import bound, number, value
 from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.store import KnowledgeStore, Row
 from lmas_kg.planning.schedule import (
@@ -70,13 +71,13 @@ def _schedule_triples(schedule: Schedule) -> Iterator[ox.Triple]:
     for key, prop in (("name", "solverName"), ("version", "solverVersion")):
         if key in schedule.solver:
             yield ox.Triple(sched, _h(prop), ox.Literal(schedule.solver[key]))
-    for prop, value in (
+    for prop, figure in (
         ("makespanS", schedule.makespan_s),
         ("lowerBoundS", schedule.lower_bound_s),
         ("gap", schedule.gap),
     ):
-        if value is not None:
-            yield ox.Triple(sched, _h(prop), _double(value))
+        if figure is not None:
+            yield ox.Triple(sched, _h(prop), _double(figure))
     if schedule.extra:
         yield ox.Triple(sched, _f("extraFields"), ox.Literal(json.dumps(schedule.extra)))
     yield from _station_triples(sched, schedule.stations)
@@ -169,31 +170,15 @@ def store_schedule(store: KnowledgeStore, schedule: Schedule) -> None:
     store.replace_graph(ns.PLAN_GRAPH, schedule_to_triples(schedule))
 
 
-def _value(row: Row, name: str) -> str | None:
-    term = row.get(name)
-    return None if term is None else term.value
-
-
-def _num(row: Row, name: str) -> float | None:
-    text = _value(row, name)
+def _optional(row: Row, name: str) -> float | None:
+    """The number `?name` holds, None where the query left it unbound (OPTIONAL)."""
+    text = value(row.get(name))
     return None if text is None else float(text)
-
-
-def _text(row: Row, name: str) -> str:
-    """A value its query binds in every row (not OPTIONAL)."""
-    text = _value(row, name)
-    if text is None:
-        raise KeyError(f"the plan graph's query bound no {name!r}")
-    return text
-
-
-def _number(row: Row, name: str) -> float:
-    return float(_text(row, name))
 
 
 def _cell_of(row: Row, prefix: str = "") -> Cell:
     r, c = (f"{prefix}Row", f"{prefix}Col") if prefix else ("row", "col")
-    return (int(_text(row, r)), int(_text(row, c)))
+    return (int(bound(row, r)), int(bound(row, c)))
 
 
 def read_schedule(store: KnowledgeStore) -> Schedule | None:
@@ -202,52 +187,52 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
     if not header:
         return None
     h = header[0]
-    extra = _value(h, "extra")
+    extra = value(h.get("extra"))
     return Schedule(
-        case=_text(h, "case"),
-        status=_text(h, "status"),
-        objective=_text(h, "objective"),
-        makespan_s=_num(h, "makespan"),
-        lower_bound_s=_num(h, "bound"),
-        gap=_num(h, "gap"),
-        solve_time_s=_number(h, "solveTime"),
+        case=bound(h, "case"),
+        status=bound(h, "status"),
+        objective=bound(h, "objective"),
+        makespan_s=_optional(h, "makespan"),
+        lower_bound_s=_optional(h, "bound"),
+        gap=_optional(h, "gap"),
+        solve_time_s=number(h, "solveTime"),
         solver={
-            key: value
+            key: found
             for key, var in (("name", "solverName"), ("version", "solverVersion"))
-            if (value := _value(h, var)) is not None
+            if (found := value(h.get(var))) is not None
         },
         stations=[_station(r) for r in store.select(query("planning/planned_stations.rq"))],
         operations=[
             PlannedOperation(
-                id=_text(r, "id"),
-                assembly=_text(r, "assembly"),
-                order=_text(r, "order"),
-                operation_type=_text(r, "type"),
-                station=_text(r, "station"),
-                start_s=_number(r, "start"),
-                end_s=_number(r, "end"),
+                id=bound(r, "id"),
+                assembly=bound(r, "assembly"),
+                order=bound(r, "order"),
+                operation_type=bound(r, "type"),
+                station=bound(r, "station"),
+                start_s=number(r, "start"),
+                end_s=number(r, "end"),
             )
             for r in store.select(query("planning/planned_operations.rq"))
         ],
         transports=[
             PlannedTransport(
-                assembly=_text(r, "assembly"),
-                transporter=_text(r, "transporter"),
+                assembly=bound(r, "assembly"),
+                transporter=bound(r, "transporter"),
                 from_cell=_cell_of(r, "from"),
                 to_cell=_cell_of(r, "to"),
-                start_s=_number(r, "start"),
-                end_s=_number(r, "end"),
+                start_s=number(r, "start"),
+                end_s=number(r, "end"),
             )
             for r in store.select(query("planning/planned_transports.rq"))
         ],
         equipment_moves=[
             PlannedMove(
-                equipment=_text(r, "equipment"),
-                station=_text(r, "station"),
+                equipment=bound(r, "equipment"),
+                station=bound(r, "station"),
                 from_cell=_cell_of(r, "from"),
                 to_cell=_cell_of(r, "to"),
-                start_s=_number(r, "start"),
-                end_s=_number(r, "end"),
+                start_s=number(r, "start"),
+                end_s=number(r, "end"),
             )
             for r in store.select(query("planning/planned_moves.rq"))
         ],
@@ -256,15 +241,15 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
 
 
 def _station(row: Row) -> PlannedStation:
-    units = _value(row, "units") or ""
-    extra = _value(row, "extra")
+    units = value(row.get("units")) or ""
+    extra = value(row.get("extra"))
     return PlannedStation(
-        id=_text(row, "id"),
-        station_type=_text(row, "type"),
+        id=bound(row, "id"),
+        station_type=bound(row, "type"),
         cell=_cell_of(row),
         equipment=sorted(units.split()),
-        setup_start_s=_number(row, "setupStart"),
-        ready_s=_number(row, "ready"),
-        dissolve_s=_number(row, "dissolve"),
+        setup_start_s=number(row, "setupStart"),
+        ready_s=number(row, "ready"),
+        dissolve_s=number(row, "dissolve"),
         extra=json.loads(extra) if extra else {},
     )

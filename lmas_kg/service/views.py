@@ -86,8 +86,8 @@ class Views:
         return self._events("latest_events", 0, limit, holon)
 
     def _events(self, name: str, after: int, limit: int, holon: str | None) -> list[dict[str, Any]]:
-        from lmas_kg.holons.sparql import bound, value
         from lmas_kg.holons.transitions import state_name
+        from lmas_kg.knowledge.query_files import bound, value
 
         terms: dict[str, ox.NamedNode | ox.Literal] = {"after": ox.Literal(int(after))}
         if holon is not None:

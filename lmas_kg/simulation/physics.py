@@ -21,9 +21,9 @@ from lmas_kg.holons.bus import (
     TransportDone,
 )
 from lmas_kg.holons.context import LocalSchedules
-from lmas_kg.holons.sparql import local_id
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.query_files import local_id
 from lmas_kg.simulation.clock import Clock, Timer
 from lmas_kg.simulation.noise import NoiseModel
 

@@ -15,7 +15,8 @@ from typing import Any
 
 from lmas_kg import __version__
 from lmas_kg.holons.context import LocalSchedules
-from lmas_kg.holons.sparql import bound, local_id, render, value
+from lmas_kg.holons.sparql import render
+from lmas_kg.knowledge.query_files import bound, local_id, value
 from lmas_kg.planning.schedule import (
     PlannedMove,
     PlannedOperation,

@@ -93,16 +93,13 @@ def test_operator_page_case_order_gantt_and_holons(page):
     shot(page, "operator-planned.png")
 
     # 4. start the paced simulation: holons appear and change state, executed bars grow
-    page.fill("#speed", "500")
+    page.fill("#speed", "200")
     page.click("#sim-start")
     row = page.locator("tr[data-holon='OH-ORDER_1'] td.state")
     row.wait_for()
-    first = row.text_content()
-    page.wait_for_function(
-        "(s) => { const c = document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\");"
-        " return c && c.textContent !== s; }",
-        arg=first,
-    )
+    # The holon is created PLANNED; on a slow machine its first drawn state may already be the
+    # next one, so the test waits for IN_PROCESS instead of for "any change" (which could be DONE).
+    assert row.text_content() in ("PLANNED", "IN_PROCESS")
     page.wait_for_function(
         "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
         " === 'IN_PROCESS'"

@@ -370,7 +370,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def spawn_server(store: Path, **settings: object) -> tuple[subprocess.Popen, str]:
+def spawn_server(
+    store: Path, *, root: Path = ROOT, **settings: object
+) -> tuple[subprocess.Popen[bytes], str]:
+    """`lmas serve` of the checkout at `root` (its own packages first on the path) on a free
+    loopback port, with `LMAS_<SETTING>` variables; waits until it answers."""
     port = _free_port()
     env = {
         **os.environ,
@@ -379,11 +383,12 @@ def spawn_server(store: Path, **settings: object) -> tuple[subprocess.Popen, str
         "LMAS_HOST": "127.0.0.1",
         "LMAS_PLAN_TIME_LIMIT_S": "1",
         "LMAS_PLAN_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join([str(root), str(root / "api")]),
     }
     env.update({f"LMAS_{k.upper()}": str(v) for k, v in settings.items()})
     process = subprocess.Popen(
         [sys.executable, "-m", "lmas_kg.cli", "serve", "--log-level", "warning"],
-        cwd=ROOT,
+        cwd=root,
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

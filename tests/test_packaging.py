@@ -34,6 +34,7 @@ def test_wheel_ships_ontology_shapes_queries_and_examples(wheel: Path) -> None:
         "lmas_kg/_knowledge/queries/planning/planned_stations.rq",
         "lmas_kg/_knowledge/examples/pump-c1/shop_floor.json",
         "lmas_kg/_knowledge/examples/pump-c1/customer_order.json",
+        "lmas_kg/reporting/floor.js",  # the shop-floor map's script (GET /floor.js, floor.html)
     ):
         assert expected in names, expected
     assert any(n.startswith("lmas_kg/_knowledge/shapes/") and n.endswith(".ttl") for n in names)

@@ -118,3 +118,79 @@ def test_an_update_declaring_its_own_prefix_is_refused_inside_a_transaction():
     with pytest.raises(StoreError, match="declares no PREFIX"), store.transaction() as unit:
         unit.update("PREFIX ex: <https://example.org/> INSERT DATA { ex:a ex:p 1 }")
     assert _knowledge(store) == set()
+
+
+# -- the version: one step per applied write, none per read ---------------------------------
+
+
+def test_the_version_moves_on_every_kind_of_write_and_not_on_reads():
+    store = KnowledgeStore()
+    steps = []
+
+    def step(write) -> None:
+        before, at = store.version, store.changed_at
+        write()
+        steps.append(store.version - before)
+        assert store.changed_at >= at
+
+    step(lambda: store.update(_insert("a")))
+    step(lambda: store.add_quads([ox.Quad(*_triple("b", "2"), ox.NamedNode(ns.KNOWLEDGE_GRAPH))]))
+    step(lambda: store.replace_graph(ns.PLAN_GRAPH, [_triple("c", "3")]))
+    step(lambda: store.clear_graph(ns.PLAN_GRAPH))
+    assert steps == [1, 1, 1, 1]
+    version, at = store.version, store.changed_at
+    store.select(f"SELECT ?s WHERE {{ GRAPH <{ns.KNOWLEDGE_GRAPH}> {{ ?s ?p ?o }} }}")
+    store.ask("ASK { ?s ?p ?o }")
+    list(store.quads(ns.KNOWLEDGE_GRAPH))
+    store.objects(EX + "a", EX + "p", ns.KNOWLEDGE_GRAPH)
+    assert (store.version, store.changed_at) == (version, at)
+
+
+def test_a_transaction_moves_the_version_once_when_it_is_applied():
+    store = KnowledgeStore()
+    before = store.version
+    with store.transaction() as unit:
+        unit.update(_insert("a"))
+        unit.update(_insert("b"))
+        with unit.transaction() as inner:
+            inner.update(_insert("c"))
+        assert store.version == before  # staged: nothing applied yet
+    assert store.version == before + 1
+    with store.transaction():
+        pass  # nothing written, nothing applied
+    assert store.version == before + 1
+
+
+def test_a_failed_write_does_not_move_the_version():
+    store = KnowledgeStore()
+    before = store.version
+    with pytest.raises(SyntaxError):
+        store.update("INSERT DATA { broken")
+    with pytest.raises(RuntimeError), store.transaction() as unit:
+        unit.update(_insert("a"))
+        raise RuntimeError("the use case failed half way")
+    assert store.version == before
+
+
+def test_a_waiting_thread_wakes_on_a_write_and_times_out_without_one():
+    import threading
+    import time
+
+    store = KnowledgeStore()
+    before = store.version
+    t0 = time.monotonic()
+    assert store.wait_for_change(before, timeout_s=0.2) == before
+    assert time.monotonic() - t0 >= 0.15
+    seen: list[tuple[int, float]] = []
+    waiter = threading.Thread(
+        target=lambda: seen.append((store.wait_for_change(before, 30), time.monotonic()))
+    )
+    waiter.start()
+    time.sleep(0.2)  # the waiter is waiting
+    written = time.monotonic()
+    store.update(_insert("a"))
+    waiter.join(timeout=10)
+    assert not waiter.is_alive()
+    assert seen[0][0] == before + 1
+    assert seen[0][1] - written < 1.0  # woken by the write, not by the timeout
+    assert store.wait_for_change(before, 30) == before + 1  # passed already: no wait

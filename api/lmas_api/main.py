@@ -16,11 +16,13 @@ from lmas_api import errors
 from lmas_api.routes import (
     disruptions,
     events,
+    floor,
     holons,
     jobs,
     knowledge,
     ontology,
     orders,
+    planning,
     schedule,
     simulation,
     snapshot,
@@ -84,8 +86,8 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
     )
     app.state.settings = settings
     errors.install(app)
-    for module in (knowledge, orders, jobs, schedule, snapshot, holons, simulation,
-                   disruptions, events, sparql, ontology, ui):  # fmt: skip
+    for module in (knowledge, orders, jobs, planning, schedule, snapshot, holons, simulation,
+                   disruptions, events, floor, sparql, ontology, ui):  # fmt: skip
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(errors.JsonBodyGuard, max_depth=settings.max_json_depth)

@@ -142,11 +142,86 @@ class JobOut(BaseModel):
     notes: list[str]
 
 
+class CurvePoint(BaseModel):
+    elapsed_s: float
+    incumbent_s: float | None
+    bound_s: float | None
+    gap: float | None
+    phase: str
+
+
+class PlanningInput(BaseModel):
+    case: str
+    orders: list[str]
+    time_limit_s: float
+    threads: int
+
+
+class PlanningModel(BaseModel):
+    """The size of what was planned and, once done, what the search reported (null where
+    it did not say)."""
+
+    operations: int
+    assemblies: int
+    station_kinds: int
+    units: int = Field(description="equipment units other than transporters")
+    transporters: int
+    engine: str | None = None
+    restarts: int | None = None
+    slots: int | None = Field(None, description="the CP model's station slots")
+    variables: int | None = None
+    constraints: int | None = None
+    first_solution_s: float | None = None
+    best_solution_s: float | None = None
+    bounds: dict[str, float] | None = Field(None, description="each lower bound's value")
+    notes: list[str] = []
+
+
+class PlanningSolution(BaseModel):
+    status: str
+    makespan_s: float | None
+    lower_bound_s: float | None
+    gap: float | None
+    solve_time_s: float
+
+
+class PlanningHistory(BaseModel):
+    """A planning job's history (R30-R32); `input`, `model` and `solution` are null and
+    `curve` empty until it is planned."""
+
+    job: str
+    status: str
+    started_at: str | None
+    finished_at: str | None
+    input: PlanningInput | None
+    model: PlanningModel | None
+    solution: PlanningSolution | None
+    curve: list[CurvePoint] = Field(
+        description="the progress reports, deduplicated, at most 300, ending with the solution"
+    )
+
+
 class OrderAccepted(BaseModel):
     job: JobOut
     orders: list[str]
     assemblies: list[str]
     replayed: bool = Field(description="a repeated request with the same Idempotency-Key")
+
+
+class OrderProgress(BaseModel):
+    """How far an order is (R24/R25); the planned figures are null until it is planned."""
+
+    operations: int | None
+    operations_done: int | None
+    planned_completion_s: float | None = Field(description="the latest planned end")
+    projected_completion_s: float | None = Field(
+        description="the executed completion once all is done; before: the latest of the "
+        "planned completion plus the largest start delay so far, now plus the longest "
+        "remaining processing, and the latest executed end"
+    )
+    latest_finish_s: float | None = Field(description="the order's due date")
+    lateness_s: float | None = Field(description="projected completion - latest finish")
+    tardiness_s: float | None = Field(description="max(0, lateness)")
 
 
 class OrderOut(BaseModel):
@@ -156,6 +231,7 @@ class OrderOut(BaseModel):
     assemblies: list[str]
     job: str | None
     holon: str | None
+    progress: OrderProgress
 
 
 # -- holons, snapshot, simulation, events -------------------------------------------------------
@@ -181,6 +257,41 @@ class HolonOut(BaseModel):
     location: str | None
     since_s: float | None
     events: list[EventOut] | None = None
+
+
+class TransitionOut(BaseModel):
+    """One state transition of a holon's history."""
+
+    sequence: int
+    time_s: float
+    from_: str | None = Field(None, alias="from")
+    to: str
+    cause: str | None
+
+    model_config = ConfigDict(populate_by_name=True)
+
+
+class PlannedActivity(BaseModel):
+    kind: str = Field(description="operation | setup | move | transport")
+    id: str | None = Field(description="the operation's id; null for the others")
+    station: str | None
+    start_s: float
+    end_s: float
+
+
+class HolonCommand(BaseModel):
+    name: str = Field(description="pause | unpause | replan")
+    method: str
+    path: str
+
+
+class HolonDetail(HolonOut):
+    """A holon with its whole history, its part of the plan in force and the commands its
+    current state allows."""
+
+    history: list[TransitionOut]
+    schedule: list[PlannedActivity]
+    commands: list[HolonCommand]
 
 
 class SimulationStatus(BaseModel):

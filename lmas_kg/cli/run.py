@@ -28,6 +28,11 @@ def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     p.add_argument("--schedule", default=None, help="execute this schedule JSON, do not plan")
     p.add_argument("-o", "--output", default=None, help="output folder (default CASE_DIR/run)")
     p.add_argument(
+        "--animation",
+        action="store_true",
+        help="also write floor.html, the shop floor replayed (as optimization.animation)",
+    )
+    p.add_argument(
         "--fail",
         action="append",
         default=[],
@@ -97,6 +102,7 @@ def report(record: ExecutionRecord) -> str:
 
 def _run(args: argparse.Namespace) -> int:
     from lmas_kg.disruption import FailureSpecError, parse_failure
+    from lmas_kg.knowledge.case import Case, read_json_files
     from lmas_kg.planning.schedule import Schedule
     from lmas_kg.service.run_case import RunError, run_case, write_outputs
     from lmas_kg.simulation.noise import NoiseError
@@ -130,7 +136,9 @@ def _run(args: argparse.Namespace) -> int:
         print(f"lmas run: {exc}", file=sys.stderr)
         return 1
     out = Path(args.output) if args.output else Path(args.case_dir) / "run"
-    written = write_outputs(record, out)
+    case_dir = Path(args.case_dir)
+    case = Case.from_json_files(read_json_files(case_dir), name=case_dir.name)
+    written = write_outputs(record, out, case=case, animation=getattr(args, "animation", False))
     print(report(record))
     print("  wrote " + ", ".join(str(p) for p in written))
     return 0

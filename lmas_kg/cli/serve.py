@@ -35,9 +35,8 @@ def add_serve_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
     from lmas_api.main import create_app
+    from lmas_api.serving import serve
     from lmas_api.settings import Settings
 
     try:
@@ -57,7 +56,5 @@ def run_serve(args: argparse.Namespace) -> int:
     if settings.sparql_update and settings.token is None:
         print("lmas serve: --sparql-update needs a token (--token or LMAS_TOKEN)", file=sys.stderr)
         return 2
-    uvicorn.run(
-        create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
-    )
+    serve(create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level)
     return 0

@@ -10,7 +10,7 @@ from lmas_kg.holons.context import HolonSystem
 from lmas_kg.holons.sparql import render
 from lmas_kg.holons.transitions import state_iri, state_name
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.query_files import bound, value
+from lmas_kg.knowledge.query_files import bound, iri, value
 from lmas_kg.knowledge.store import KnowledgeStore
 
 
@@ -47,6 +47,43 @@ def snapshot(store: KnowledgeStore) -> dict[str, HolonView]:
 # -- services (R35) -------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class OrderCommand:
+    """An operator service of an order holon: the state it moves the holon to and the one
+    it expects it in (None: any state the state model lets go to `to`)."""
+
+    to: str
+    expected: str | None
+
+
+#: the order holons' services, as `pause`, `unpause` and `replan` fire them
+ORDER_COMMANDS = {
+    "pause": OrderCommand("PAUSED", expected="IN_PROCESS"),
+    "unpause": OrderCommand("IN_PROCESS", expected="PAUSED"),
+    "replan": OrderCommand("IN_REPLAN", expected=None),
+}
+
+
+def allowed_commands(store: KnowledgeStore, state: str | None) -> list[str]:
+    """The services an order holon in `state` (a state name) accepts now: the guard of
+    `transition.rq` asked ahead (the expected state, and `hol:allowsTransitionTo` in the
+    ontology graph)."""
+    if state is None:
+        return []
+    query = render("allowed_transitions", **{"from": iri(state_iri("order", state))})
+    allowed = {state_name(bound(r, "to")) for r in store.select(query)}
+    return [
+        name
+        for name, command in ORDER_COMMANDS.items()
+        if command.to in allowed and command.expected in (None, state)
+    ]
+
+
+def _fire_command(system: HolonSystem, holon: str, name: str, cause: str) -> None:
+    command = ORDER_COMMANDS[name]
+    system.fire(holon, "order", command.to, cause, expected=command.expected)
+
+
 def _order_holon(system: HolonSystem, order_id: str) -> tuple[str, str]:
     order = ns.instance_iri("order", order_id)
     for holon, o in system.local.order_of_holon.items():
@@ -70,7 +107,7 @@ def pause(system: HolonSystem, order_id: str) -> None:
     """pause(): the order holds; its running operations are suspended (station PAUSED), its
     waiting sub-assemblies PAUSED; nothing new starts until `unpause`."""
     holon, order = _order_holon(system, order_id)
-    system.fire(holon, "order", "PAUSED", "pause(): operator", expected="IN_PROCESS")
+    _fire_command(system, holon, "pause", "pause(): operator")
     for op in _running_ops(system, order):
         o = system.local.ops[op]
         system.fire(o.station_holon, "station", "PAUSED", f"pause(): {o.id}", expected="IN_PROCESS")
@@ -92,14 +129,14 @@ def unpause(system: HolonSystem, order_id: str) -> None:
         if o.order == order:
             system.fire(o.station_holon, "station", "IN_PROCESS", f"unpause(): {o.id}")
             system.world.release(op)
-    system.fire(holon, "order", "IN_PROCESS", "unpause(): operator", expected="PAUSED")
+    _fire_command(system, holon, "unpause", "unpause(): operator")
 
 
 def replan(system: HolonSystem, order_id: str) -> None:
     """replan(): the order waits for an updated schedule (IN_REPLAN); running operations
     finish, nothing new starts."""
     holon, _ = _order_holon(system, order_id)
-    system.fire(holon, "order", "IN_REPLAN", "replan(): operator")
+    _fire_command(system, holon, "replan", "replan(): operator")
 
 
 def update_schedule(system: HolonSystem, order_id: str) -> None:

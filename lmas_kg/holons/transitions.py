@@ -54,6 +54,9 @@ class TransitionWriter:
         self.now = now
         self.count = 0
         self.current: dict[str, str] = {}  # holon -> state, as this writer last wrote it
+        # sequence number -> wall time its write was applied (the store's `changed_at`), for
+        # a live view's push latency
+        self.committed_at: dict[int, float] = {}
 
     def _applied_from(self, event: str) -> list[str]:
         """The from-state of `event` if it was written: one triple-pattern lookup
@@ -89,6 +92,7 @@ class TransitionWriter:
         for name, extra in effects:
             parts.append(render(name, event=iri(event), t=t, **extra))
         self.store.update("\n;\n".join(parts))
+        committed_at = self.store.changed_at
         rows = self._applied_from(event)
         if not rows:
             current = self.store.select(render("holon_state", holon=iri(holon)))
@@ -97,6 +101,7 @@ class TransitionWriter:
                 f"{holon}: {have} -> {state_iri(kind, to)} is not allowed"
                 + (f" (expected {expected})" if expected else "")
             )
+        self.committed_at[seq] = committed_at
         self.count = seq
         from_state = rows[0]
         to_state = state_iri(kind, to)

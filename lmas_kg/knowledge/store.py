@@ -12,6 +12,7 @@ import contextlib
 import copy
 import re
 import threading
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -34,11 +35,34 @@ class StoreError(RuntimeError):
     """The store could not be opened or written."""
 
 
+class _Changes:
+    """How often and when the store was last written, shared by a store and its units of work
+    (`KnowledgeStore.transaction` copies the store), with a condition to wait on."""
+
+    def __init__(self) -> None:
+        self.version = 0
+        self.changed_at = time.time()
+        # its own lock, not `write_lock`: a waiter must not queue behind a long write
+        self.condition = threading.Condition(threading.Lock())
+
+    def note(self) -> None:
+        with self.condition:
+            self.version += 1
+            self.changed_at = time.time()
+            self.condition.notify_all()
+
+
 class KnowledgeStore:
     """The single owner of an Oxigraph store: in memory (`path=None`) or on disk at `path`.
 
     Writes are serialised by a lock so a multi-threaded server never interleaves two
     transactions of its own; reads run on Oxigraph's snapshots and need no lock.
+
+    `version` counts the writes applied to the store (each `update`, `add_quads`,
+    `replace_graph`, `clear_graph`, and a unit of work once, when it is applied; a write
+    whose pattern matched nothing counts too, a failed one does not), `changed_at` is the
+    wall time (`time.time()`) of the last: a view computed at one version holds until the
+    version moves, and `wait_for_change` lets a reader wait for that.
     """
 
     _staged: list[str] | None = None  # the writes of a unit of work (`transaction`)
@@ -55,8 +79,29 @@ class KnowledgeStore:
         except OSError as exc:
             raise StoreError(f"cannot open the store at {self.path}: {exc}") from exc
         self.write_lock = threading.RLock()
+        self._changes = _Changes()
         if load_ontology:
             self.load_ontology()
+
+    # -- changes ---------------------------------------------------------------
+
+    @property
+    def version(self) -> int:
+        """How many writes have been applied: it moves on every change, never on a read."""
+        return self._changes.version
+
+    @property
+    def changed_at(self) -> float:
+        """The wall time (`time.time()`) of the last write applied (of the opening before any)."""
+        return self._changes.changed_at
+
+    def wait_for_change(self, after: int, timeout_s: float) -> int:
+        """Block until `version` passes `after` or `timeout_s` seconds have gone; the version
+        then (still `after` or less on a timeout)."""
+        changes = self._changes
+        with changes.condition:
+            changes.condition.wait_for(lambda: changes.version > after, timeout=timeout_s)
+            return changes.version
 
     # -- reading ---------------------------------------------------------------
 
@@ -112,6 +157,7 @@ class KnowledgeStore:
         if not self._stage(sparql):
             with self.write_lock:
                 self._store.update(ns.SPARQL_PREFIXES + "\n" + sparql)
+                self._changes.note()
 
     def add_quads(self, quads: Iterable[ox.Quad]) -> None:
         """Add quads in one transaction."""
@@ -120,6 +166,7 @@ class KnowledgeStore:
             return
         with self.write_lock:
             self._store.extend(list(quads))
+            self._changes.note()
 
     def replace_graph(self, graph: str, triples: Iterable[ox.Triple]) -> None:
         """Replace the content of a named graph by `triples`, in one transaction."""
@@ -128,6 +175,7 @@ class KnowledgeStore:
         if not self._stage(sparql):
             with self.write_lock:
                 self._store.update(sparql)
+                self._changes.note()
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[KnowledgeStore]:

@@ -78,7 +78,7 @@ class ExecutionControl:
                 ]
             else:
                 record = build_record(ex, sim.plan).to_json()
-            record["simulation"] = sim.status()
+            record["simulation"] = sim.status(at_event=True)
             return record
 
     # -- the order holons' services (R35; thesis figure 45) ------------------------------

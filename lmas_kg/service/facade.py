@@ -36,9 +36,13 @@ from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.execution import ExecutionControl
+from lmas_kg.service.floor_view import FloorView
 from lmas_kg.service.jobs import Job, JobRegistry
+from lmas_kg.service.live_cache import LiveCache
+from lmas_kg.service.live_feed import LiveFeed
 from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.orders import Orders
+from lmas_kg.service.planning_history import history_in_force, history_view
 from lmas_kg.service.planning_queue import PlanningQueue
 from lmas_kg.service.plans import Plans
 from lmas_kg.service.records import save_simulation_state
@@ -65,7 +69,11 @@ class Service:
         self._planner = PlanningQueue(store, self.config, jobs, self._knowledge, self._plans)
         self._orders = Orders(store, jobs, self._planner, self._knowledge, changes)
         self._views = Views(store, self.simulation, jobs, self._knowledge)
+        self._live = LiveCache(store, self.simulation)  # the views many viewers poll
         self._execution = ExecutionControl(store, self.config, self.simulation, self._views)
+        self._floor = FloorView(
+            self._knowledge, self._plans, self.simulation, self.execution_record
+        )
         self._orders.recover()
 
     @classmethod
@@ -133,6 +141,14 @@ class Service:
     def wait_for_job(self, job_id: str, timeout_s: float) -> Job:
         return self._orders.wait_for_job(job_id, timeout_s)
 
+    def job_history(self, job_id: str) -> dict[str, Any]:
+        """A planning job's history (R30-R32): input, model, solution, progress curve."""
+        return history_view(self._orders.job(job_id))
+
+    def planning_history(self) -> dict[str, Any]:
+        """The history of the planning job whose plan is in force."""
+        return history_in_force(self.store, self._orders.jobs())
+
     # -- the plan in force (R46) ---------------------------------------------------------
 
     def schedule(self) -> Schedule:
@@ -145,15 +161,27 @@ class Service:
 
     # -- what is shown (R35, R48) --------------------------------------------------------
 
+    def live_version(self) -> str:
+        """An opaque token of the live state's version: equal tokens, equal snapshot,
+        holons, orders and run record (live_cache.py)."""
+        return self._live.version().token()
+
+    def live_feed(self, after: int = 0) -> LiveFeed:
+        """A push stream's cursor: the status, then the transitions after sequence `after`."""
+        return LiveFeed(self.store, self.simulation, self._views, self._live, after)
+
     def snapshot(self) -> dict[str, Any]:
-        """Every holon's state and data at one simulated instant (R48)."""
-        return self._views.snapshot()
+        """Every holon's state and data at one simulated instant (R48): at the execution's
+        last event, built once per live version (the same object: do not change it)."""
+        return self._live.view("snapshot", self._views.snapshot)
 
     def holons(self, kind: str | None = None) -> list[dict[str, Any]]:
-        return self._views.holons(kind)
+        name = "holons" if kind is None else f"holons?kind={kind}"
+        return self._live.view(name, lambda: self._views.holons(kind))
 
     def holon(self, holon_id: str) -> dict[str, Any]:
-        return self._views.holon(holon_id)
+        """One holon's detail (history, schedule, commands), built once per live version."""
+        return self._live.view(f"holon/{holon_id}", lambda: self._views.holon(holon_id))
 
     def events(
         self, *, after: int = 0, limit: int = 200, holon: str | None = None
@@ -161,7 +189,7 @@ class Service:
         return self._views.events(after=after, limit=limit, holon=holon)
 
     def orders(self) -> list[dict[str, Any]]:
-        return self._views.orders()
+        return self._live.view("orders", self._views.orders)
 
     def order(self, order_id: str) -> dict[str, Any]:
         return self._views.order(order_id)
@@ -188,8 +216,13 @@ class Service:
         return self._execution.set_time(time_s)
 
     def execution_record(self) -> dict[str, Any]:
-        """The run record so far (execution.md)."""
-        return self._execution.record()
+        """The run record so far (execution.md), built once per live version."""
+        return self._live.view("record", self._execution.record)
+
+    def floor(self) -> dict[str, Any]:
+        """The shop-floor map's model (docs/execution.md, "The floor map"): of the execution
+        in force so far, or of the plan alone; built once per live version."""
+        return self._live.view("floor", self._floor.model)
 
     def inject_disruption(
         self, unit: str, at: float | str | None = None, strategy: str = "AUTO"

@@ -36,6 +36,8 @@ class Job:
     notes: list[str] = field(default_factory=list)
     idempotency_key: str | None = None
     fingerprint: str | None = None
+    #: what it planned, the model, the solution and the progress curve (planning_history.py)
+    history: dict[str, Any] | None = None
 
     @property
     def iri(self) -> str:

@@ -461,11 +461,15 @@ class Simulation:
             return max(ex.now, estimate if nxt is None else min(estimate, nxt))
         return ex.now
 
-    def status(self) -> dict[str, Any]:
+    def status(self, *, at_event: bool = False) -> dict[str, Any]:
+        """The state, the simulated time and the run's counts. `time_s` is where a paced run's
+        clock is now (a wall-clock estimate between events), or with `at_event` the time of
+        the execution's last event (`Execution.now`), which moves only with the execution."""
         ex = self.execution
+        now = (0.0 if ex is None else ex.now) if at_event else self.now()
         return {
             "state": self.state,
-            "time_s": round(self.now(), 3),
+            "time_s": round(now, 3),
             "speed": self.speed,
             "configured": bool(ex is not None and ex.configured),
             "finished": bool(ex is not None and ex.finished),

@@ -15,6 +15,7 @@ from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.progress import Progress
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.jobs import Job, JobRegistry, timestamp
+from lmas_kg.service.planning_history import PlanningRecord
 from lmas_kg.service.plans import Plans
 from lmas_kg.service.system_knowledge import SystemKnowledge
 
@@ -103,11 +104,17 @@ class PlanningQueue:
         self._jobs.save(jobs)
         case = loading.read_case(self._store)
         limit = min(case.orders.optimization.time_limit_s, self._config.plan_time_limit_s)
+        record = PlanningRecord(case, time_limit_s=limit, threads=self._config.plan_threads)
+        for job in jobs:
+            job.history = record.to_json()
 
         def progress(p: Progress) -> None:
             now = _progress_view(p)
+            history = record.to_json() if record.progress(p) else None
             for job in jobs:
                 job.progress = now
+                if history is not None:
+                    job.history = history
 
         schedule = plan(case, time_limit_s=limit, threads=self._config.plan_threads,
                         progress=progress)  # fmt: skip
@@ -119,6 +126,8 @@ class PlanningQueue:
             "solve_time_s": schedule.solve_time_s,
             "reasons": schedule.extra.get("reasons"),
         }
+        record.finish(schedule)
+        history = record.to_json()
         finished = timestamp()
         note = None
         if generation != self._knowledge.generation:
@@ -130,7 +139,7 @@ class PlanningQueue:
         else:
             status, error = "failed", f"no schedule: {schedule.status}"
         for job in jobs:
-            job.result, job.finished_at = dict(result), finished
+            job.result, job.finished_at, job.history = dict(result), finished, history
             job.status, job.error = status, error
             if note:
                 job.notes.append(note)

@@ -1,6 +1,6 @@
 """Run a case (the use case behind `lmas run`): load and validate it, plan it, execute the
 plan with the holons and the simulation, and write the outputs (execution.json,
-schedule.json, gantt.png, gantt.html)."""
+schedule.json, gantt.png, gantt.html; floor.html with the animation)."""
 
 from __future__ import annotations
 
@@ -62,9 +62,10 @@ def run_case(
     schedule: Schedule | None = None,
     failures: Iterable[FailureSpec] = (),
     disruption: dict[str, Any] | None = None,
+    animation: bool = False,
 ) -> ExecutionRecord:
     """Load, validate, plan (unless `schedule` is given), simulate and report; `failures`
-    and `disruption` as in `run_schedule`."""
+    and `disruption` as in `run_schedule`; `animation` as in `write_outputs`."""
     from lmas_kg.knowledge.loading import load_case
     from lmas_kg.knowledge.violations import InvalidInput
 
@@ -89,19 +90,30 @@ def run_case(
     )
     record.extra["planning_wall_s"] = round(plan_wall, 3)
     if out_dir is not None:
-        write_outputs(record, Path(out_dir))
+        write_outputs(record, Path(out_dir), case=case, animation=animation)
     return record
 
 
-def write_outputs(record: ExecutionRecord, out: Path) -> list[Path]:
+def write_outputs(
+    record: ExecutionRecord, out: Path, *, case: Case | None = None, animation: bool = False
+) -> list[Path]:
+    """The run's files in `out`; floor.html too (the floor replayed) when `case` is given
+    and `animation` is set or the case's `optimization.animation` is true."""
     from lmas_kg.reporting.gantt import gantt_png
     from lmas_kg.reporting.html import gantt_html
 
     out.mkdir(parents=True, exist_ok=True)
     record.schedule.write(out / "schedule.json")
-    return [
+    written = [
         record.write(out / "execution.json"),
         out / "schedule.json",
         gantt_png(record.schedule, out / "gantt.png", executed=record.executed),
         gantt_html(record.schedule, out / "gantt.html", executed=record.executed),
     ]
+    if case is not None and (animation or case.orders.optimization.animation):
+        from lmas_kg.reporting.floor import record_floor_model
+        from lmas_kg.reporting.floor_page import floor_html
+
+        model = record_floor_model(case, record.to_json())
+        written.append(floor_html(model, out / "floor.html"))
+    return written

@@ -12,8 +12,10 @@ from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.service.errors import NotFound
+from lmas_kg.service.holon_detail import holon_detail
 from lmas_kg.service.jobs import JobRegistry
 from lmas_kg.service.live_simulation import Simulation
+from lmas_kg.service.order_progress import orders_progress
 from lmas_kg.service.queries import render
 from lmas_kg.service.system_knowledge import SystemKnowledge
 
@@ -41,7 +43,7 @@ class Views:
         """Every holon's state and data at one simulated instant (R48)."""
         with self._simulation.exclusive():
             holons = list(self._holon_views().values())
-            status = self._simulation.status()
+            status = self._simulation.status(at_event=True)
             last = self.latest_events(limit=1)
         return {
             "time_s": status["time_s"],
@@ -55,9 +57,13 @@ class Views:
         return [v for v in views if kind is None or v["kind"] == kind]
 
     def holon(self, holon_id: str) -> dict[str, Any]:
-        """One holon's status, with its latest transitions."""
-        view = self.find_holon(holon_id)
-        view["events"] = self.latest_events(limit=20, holon=view["holon"])
+        """One holon's status, with its latest transitions, its whole history, its part of
+        the plan in force and the commands its state allows (holon_detail.py)."""
+        with self._simulation.exclusive() as ex:
+            view = self.find_holon(holon_id)
+            view["events"] = self.latest_events(limit=20, holon=view["holon"])
+            configured = ex is not None and ex.configured
+            view.update(holon_detail(self._store, view, configured=configured))
         return view
 
     def find_holon(self, holon_id: str) -> dict[str, Any]:
@@ -111,17 +117,19 @@ class Views:
 
     def orders(self) -> list[dict[str, Any]]:
         case = self._knowledge.case()
-        return [self._order_view(case, o.id) for o in case.orders.orders]
+        progress = orders_progress(self._store, self._simulation, case)
+        return [self._order_view(case, o.id, progress[o.id]) for o in case.orders.orders]
 
     def order(self, order_id: str) -> dict[str, Any]:
         case = self._knowledge.case()
         if not any(o.id == order_id for o in case.orders.orders):
             raise NotFound("order", f"There is no order {order_id!r}.")
-        return self._order_view(case, order_id)
+        progress = orders_progress(self._store, self._simulation, case)
+        return self._order_view(case, order_id, progress[order_id])
 
-    def _order_view(self, case: Case, order_id: str) -> dict[str, Any]:
-        """An order with its status: its order holon's state once there is one, else its
-        planning job's."""
+    def _order_view(self, case: Case, order_id: str, progress: dict[str, Any]) -> dict[str, Any]:
+        """An order with its status (its order holon's state once there is one, else its
+        planning job's) and its `progress` (order_progress.py)."""
         order = next(o for o in case.orders.orders if o.id == order_id)
         job = self._jobs.latest_for(order_id)
         holon = None
@@ -141,4 +149,5 @@ class Views:
             "assemblies": [a.id for a in case.assemblies() if a.order == order_id],
             "job": None if job is None else job.id,
             "holon": None if holon is None else holon["id"],
+            "progress": progress,
         }

@@ -38,6 +38,17 @@ def cell_of(cell_iri: str) -> tuple[int, int]:
 
 
 @dataclass
+class EmptyTrip:
+    """A transporter's trip with nothing on board, to the pick-up of its next transport."""
+
+    unit: str  # IRI
+    from_cell: tuple[int, int]
+    to_cell: tuple[int, int]
+    start: float
+    end: float | None = None  # None while under way
+
+
+@dataclass
 class StationRecord:
     members: list[str] = field(default_factory=list)
     setup_start: float | None = None
@@ -58,6 +69,7 @@ class World:
         self.stations: dict[str, StationRecord] = {}
         self.moves: dict[str, Span] = {}
         self.transports: dict[str, Span] = {}
+        self.empty_trips: list[EmptyTrip] = []
         self.setting_up: set[str] = set()
         self._speed = {e.id: e.speed_m_s for e in case.equipment_types}
         self._type = {u.id: u.equipment_type for u in case.equipment}
@@ -199,9 +211,12 @@ class World:
         travel = self.case.shop_floor.distance_m(a, b) / speed
         self.where.pop(unit, None)
         self.in_motion.add(unit)
+        self.empty_trips.append(EmptyTrip(unit, a, b, self.clock.now))
         self.clock.after(travel, self._travelled, unit, to_cell)
 
     def _travelled(self, unit: str, cell: str) -> None:
+        trip = next(t for t in reversed(self.empty_trips) if t.unit == unit and t.end is None)
+        trip.end = self.clock.now
         self.in_motion.discard(unit)
         self.where[unit] = cell
         self.publish(EmptyTravelDone(unit, cell))

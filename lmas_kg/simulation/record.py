@@ -3,7 +3,8 @@
 Operations' executed times are read from the execution graph (what the holons wrote);
 stations as formed, equipment moves and transports as driven come from the physical
 world's own account. `executed` has the schedule JSON's shape, so a run without noise
-passes the same checker as the plan.
+passes the same checker as the plan; two extra fields, `empty_trips` and `under_way`, say
+what the schedule's shape cannot (the floor map draws from them, docs/execution.md).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from lmas_kg.planning.schedule import (
     Schedule,
 )
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.simulation.physics import StationRecord, cell_of
+from lmas_kg.simulation.physics import EmptyTrip, StationRecord, cell_of
 
 
 def round_s(x: float | None) -> float | None:
@@ -84,9 +85,15 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
     local, world = ex.system.local, ex.world
     ops = {op.id: op for op in plan.operations}
     operations = []
+    running: list[dict[str, Any]] = []
     for row in ex.store.select(render("executed_operations")):
         began, ended = value(row.get("start")), value(row.get("end"))
-        if began is None or ended is None:
+        if began is None:
+            continue
+        if ended is None:
+            q = ops.get(bound(row, "id"))
+            if q is not None:
+                running.append({"id": q.id, "station": q.station, "start_s": float(began)})
             continue
         p = ops[bound(row, "id")]
         operations.append(
@@ -157,7 +164,65 @@ def executed_schedule(ex: Execution, plan: Schedule) -> Schedule:
         operations=operations,
         transports=transports,
         equipment_moves=moves,
+        extra={
+            "empty_trips": [_trip_json(t) for t in world.empty_trips if t.end is not None],
+            "under_way": _under_way(ex, plan, running),
+        },
     )
+
+
+def _trip_json(t: EmptyTrip) -> dict[str, Any]:
+    return {
+        "transporter": local_id(t.unit),
+        "from_cell": list(t.from_cell),
+        "to_cell": list(t.to_cell),
+        "start_s": t.start,
+    } | ({} if t.end is None else {"end_s": t.end})
+
+
+def _under_way(ex: Execution, plan: Schedule, running: list[dict[str, Any]]) -> dict[str, Any]:
+    """What has started and not ended yet: its start only (no end_s). Stations being set up
+    or standing (`ready_s` null while in setup), operations, unit moves (a unit that broke
+    down on its way stays here), transports and empty trips."""
+    local, world = ex.system.local, ex.world
+    iri_of = {st.id: iri for iri, st in local.stations.items()}
+    stations = []
+    for s in plan.stations:
+        iri = iri_of.get(s.id, "")
+        rec = world.stations.get(iri)
+        if rec is None or rec.setup_start is None or rec.dissolve is not None:
+            continue
+        if "abandoned" in s.extra:
+            continue
+        ready = None if iri in world.setting_up else rec.ready
+        stations.append({"id": s.id, "setup_start_s": rec.setup_start, "ready_s": ready})
+    moves = []
+    for iri, (start, end) in world.moves.items():
+        m = local.moves.get(iri)
+        if m is None or end is not None:
+            continue
+        moves.append({
+            "equipment": local_id(m.unit), "station": local.stations[m.station].id,
+            "from_cell": list(cell_of(m.from_cell)), "to_cell": list(cell_of(m.to_cell)),
+            "start_s": start,
+        })  # fmt: skip
+    transports = []
+    for iri, (start, end) in world.transports.items():
+        t = local.transports[iri]
+        if end is not None:
+            continue
+        transports.append({
+            "assembly": local_id(t.assembly), "transporter": local_id(t.unit),
+            "from_cell": list(cell_of(t.from_cell)), "to_cell": list(cell_of(t.to_cell)),
+            "start_s": start,
+        })  # fmt: skip
+    return {
+        "stations": stations,
+        "operations": running,
+        "equipment_moves": moves,
+        "transports": transports,
+        "empty_trips": [_trip_json(t) for t in world.empty_trips if t.end is None],
+    }
 
 
 def _station_iri(local: LocalSchedules, station_id: str) -> str:

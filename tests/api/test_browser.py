@@ -5,28 +5,12 @@ or to docs/screenshots/ when LMAS_SCREENSHOTS=docs (how the ones in docs/ were m
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
-from pathlib import Path
-
 import pytest
-from playwright import sync_api
 
-from support.paths import ROOT
+from support.browser import needs_chromium, open_page, shot
 from support.server import Server, start_server
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-# `make test` installs Debian's chromium where it may (root, as on CI); on CI it must be there.
-pytestmark = pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="Debian's chromium is not installed (apt-get install chromium)",
-)
-SHOTS = (
-    ROOT / "docs" / "screenshots"
-    if os.environ.get("LMAS_SCREENSHOTS") == "docs"
-    else Path(tempfile.mkdtemp(prefix="lmas-screenshots-"))
-)
+pytestmark = needs_chromium
 
 
 @pytest.fixture(scope="module")
@@ -40,35 +24,8 @@ def ui_server(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture(scope="module")
 def page(ui_server: Server):
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-dev-shm-usage",
-                "--disable-background-networking",
-                "--no-first-run",
-            ],
-        )
-        context = browser.new_context(viewport={"width": 1400, "height": 1000})
-        page = context.new_page()
-        page.set_default_timeout(60_000)
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(ui_server.url + "/")
+    with open_page(ui_server.url + "/") as page:
         yield page
-        assert errors == [], errors
-        browser.close()
-
-
-def shot(page, name: str) -> Path:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    path = SHOTS / name
-    page.screenshot(path=str(path), full_page=True)
-    return path
 
 
 def test_operator_page_case_order_gantt_and_holons(page):

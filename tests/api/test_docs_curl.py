@@ -44,6 +44,7 @@ def test_curl_examples_of_the_readme(tmp_path):
         assert '"violations":[' in out and "invalid-input" in out  # the rejected knowledge
         assert re.search(r"\D200\n", out)  # the saved schedule loaded again
         assert re.search(r"\D403\n", out)  # the refused update
+        assert re.search(r"\D304\n", out)  # the snapshot with its own ETag
         assert '"state":"PAUSED"' in out and "sd:Service" in out
         problems = re.findall(r'problems/([a-z-]+)"', out)
         assert set(problems) <= {"invalid-input"}, problems

@@ -64,6 +64,8 @@ def test_schemathesis_finds_no_5xx_and_every_response_matches_the_schema(tmp_pat
             "positive_data_acceptance",
             "--exclude-path",
             "/knowledge/generate",
+            "--exclude-path",  # an event stream does not end: no answer to check
+            "/events/stream",
             "--generation-database",
             "none",
             "--seed",

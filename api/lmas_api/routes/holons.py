@@ -4,23 +4,28 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request, Response
 
+from lmas_api.caching import NOT_MODIFIED, versioned_json
 from lmas_api.deps import AuthDep, ServiceDep
-from lmas_api.schemas import PROBLEMS, HolonOut
+from lmas_api.schemas import PROBLEMS, HolonDetail, HolonOut
 
 router = APIRouter(prefix="/holons", tags=["holons"], responses=PROBLEMS)
 
 
-@router.get("", response_model=list[HolonOut])
-def list_holons(service: ServiceDep, kind: str | None = None) -> list[dict[str, Any]]:
-    """Every holon (optionally of one kind, e.g. OrderHolon, StationHolon)."""
-    return service.holons(kind)
+@router.get("", response_model=list[HolonOut], responses=NOT_MODIFIED)
+def list_holons(request: Request, service: ServiceDep, kind: str | None = None) -> Response:
+    """Every holon (optionally of one kind, e.g. OrderHolon, StationHolon); `ETag` of the
+    version, `304` for `If-None-Match` of it."""
+    return versioned_json(
+        request, service.live_version(), lambda: service.holons(kind), model=list[HolonOut]
+    )
 
 
-@router.get("/{holon_id}", response_model=HolonOut)
+@router.get("/{holon_id}", response_model=HolonDetail)
 def get_holon(holon_id: str, service: ServiceDep) -> dict[str, Any]:
-    """One holon's status and its latest transitions."""
+    """One holon's status, its latest transitions, its whole history, its planned
+    activities and the commands its state allows."""
     return service.holon(holon_id)
 
 

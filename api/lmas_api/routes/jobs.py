@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, Response
 
 from lmas_api.deps import AuthDep, ServiceDep
-from lmas_api.schemas import PROBLEMS, JobOut
+from lmas_api.schemas import PROBLEMS, JobOut, PlanningHistory
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=PROBLEMS)
 
@@ -30,3 +30,9 @@ def plan_now(service: ServiceDep, response: Response, _auth: AuthDep) -> dict[st
 def get_job(job_id: str, service: ServiceDep) -> dict[str, Any]:
     """A job's status, live progress and result."""
     return service.job(job_id).to_json()
+
+
+@router.get("/{job_id}/history", response_model=PlanningHistory)
+def get_job_history(job_id: str, service: ServiceDep) -> dict[str, Any]:
+    """A job's planning history: input, model figures, solution and progress curve."""
+    return service.job_history(job_id)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Response
+from fastapi import APIRouter, Header, Request, Response
 
+from lmas_api.caching import NOT_MODIFIED, versioned_json
 from lmas_api.deps import AuthDep, ServiceDep
 from lmas_api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderOut
 
@@ -35,10 +36,11 @@ def submit_orders(
     }
 
 
-@router.get("", response_model=list[OrderOut])
-def list_orders(service: ServiceDep) -> list[dict[str, Any]]:
-    """Every order the knowledge graph holds, with its status."""
-    return service.orders()
+@router.get("", response_model=list[OrderOut], responses=NOT_MODIFIED)
+def list_orders(request: Request, service: ServiceDep) -> Response:
+    """Every order the knowledge graph holds, with its status; `ETag` of the version, `304`
+    for `If-None-Match` of it."""
+    return versioned_json(request, service.live_version(), service.orders, model=list[OrderOut])
 
 
 @router.get("/{order_id}", response_model=OrderOut)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body
+from fastapi import APIRouter, Body, Request, Response
 
+from lmas_api.caching import NOT_MODIFIED, versioned_json
 from lmas_api.deps import AuthDep, ServiceDep
 from lmas_api.schemas import PROBLEMS, SimulationStart, SimulationStatus, SimulationTime
 
@@ -18,10 +19,13 @@ def status(service: ServiceDep) -> dict[str, Any]:
     return service.simulation_status()
 
 
-@router.get("/record")
-def record(service: ServiceDep) -> dict[str, Any]:
-    """The run record so far (execution.md): planned vs executed, drift."""
-    return service.execution_record()
+@router.get("/record", response_model=dict[str, Any], responses=NOT_MODIFIED)
+def record(request: Request, service: ServiceDep) -> Response:
+    """The run record so far (execution.md): planned vs executed, drift; `ETag` of the
+    version, `304` for `If-None-Match` of it."""
+    return versioned_json(
+        request, service.live_version(), service.execution_record, model=dict[str, Any]
+    )
 
 
 @router.post("/start", response_model=SimulationStatus)

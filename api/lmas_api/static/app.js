@@ -1,41 +1,17 @@
-// The operator page: everything comes from the REST API; the Gantt chart is drawn as SVG.
-"use strict";
+// The operator page: everything comes from the REST API. Changes are pushed by the server
+// (GET /events/stream); the page then re-reads the views that changed (answered 304 when they
+// did not) and animates the floor map and the Gantt chart's now line every frame.
+import { $, api, cell, explain, fmt, forget, say } from "./api.js";
+import { drawCurve } from "./curve.js";
+import { drawGantt, moveNow } from "./gantt.js";
+import { applyTransition, closeDetail, drawHolons, holonOf, refreshDetail, setCommandHandler, showHolon } from "./holons.js";
+import { advanceClock, clockNow, connect, setClock } from "./live.js";
+import { drawOrders } from "./orders.js";
 
-const $ = (id) => document.getElementById(id);
-const SVG = "http://www.w3.org/2000/svg";
-const OPERATIONAL = ["OrderHolon", "StationHolon", "AssemblyEquipmentHolon", "SubAssemblyHolon"];
 let job = null;
-let scheduleKey = null;
-let plan = null;
-
-function token() {
-  return $("token").value || sessionStorage.getItem("lmas-token") || "";
-}
-
-async function api(method, path, body) {
-  const headers = { Accept: "application/json" };
-  if (body !== undefined) headers["Content-Type"] = "application/json";
-  if (token()) headers.Authorization = "Bearer " + token();
-  const res = await fetch(path, {
-    method, headers, body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  let data = null;
-  const type = res.headers.get("content-type") || "";
-  if (type.includes("json")) data = await res.json();
-  return { ok: res.ok, status: res.status, data };
-}
-
-function explain(el, res) {
-  const p = res.data || {};
-  const list = (p.violations || []).map((v) => `${v.file} ${v.location} [${v.rule}] ${v.message}`);
-  el.textContent = `${p.detail || "error " + res.status}` + (list.length ? "\n" + list.join("\n") : "");
-  el.classList.add("error");
-}
-
-function say(el, text) {
-  el.textContent = text;
-  el.classList.remove("error");
-}
+let floor = null;
+let horizon = 0;
+let scrubbing = false;
 
 // -- case ---------------------------------------------------------------------------------
 
@@ -51,8 +27,7 @@ async function showCase(res) {
   let n = 1;
   while (s.orders.includes(`ORDER_${n}`)) n += 1;
   $("order-id").value = `ORDER_${n}`;
-  scheduleKey = null;
-  refreshGantt();
+  refresh({ plan: true });
   fillUnits();
 }
 
@@ -111,147 +86,12 @@ async function watchJob(limit) {
   const frac = done ? 1 : Math.min(0.99, (p ? p.elapsed_s : 0) / Math.max(1, limit));
   $("job-bar-fill").style.width = (100 * frac).toFixed(0) + "%";
   if (done) {
-    scheduleKey = null;
-    refreshGantt();
+    refresh({ plan: true });
     const s = await api("GET", "/knowledge/summary");
     if (s.ok) showCase(s);
   } else {
     setTimeout(() => watchJob(limit), 300);
   }
-}
-
-// -- simulation control -------------------------------------------------------------------
-
-async function command(method, path, body) {
-  const res = await api(method, path, body);
-  if (!res.ok) explain($("job"), res);
-  tick();
-}
-
-$("sim-start").addEventListener("click", () =>
-  command("POST", "/simulation/start", { speed: Number($("speed").value) }));
-$("sim-pause").addEventListener("click", () => command("POST", "/simulation/pause"));
-$("sim-reset").addEventListener("click", () => command("POST", "/simulation/reset"));
-$("sim-jump").addEventListener("click", () =>
-  command("PUT", "/simulation/time", { time_s: Number($("sim-set").value) }));
-
-// -- the Gantt chart ------------------------------------------------------------------------
-
-function el(name, attrs, text) {
-  const node = document.createElementNS(SVG, name);
-  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
-  if (text !== undefined) node.textContent = text;
-  return node;
-}
-
-function drawGantt(schedule, executed, now) {
-  const box = $("gantt");
-  if (!schedule || !schedule.operations || !schedule.operations.length) {
-    box.innerHTML = '<p class="status">No schedule yet.</p>';
-    return;
-  }
-  const stations = [...new Set(schedule.stations.map((s) => s.id))].sort();
-  const rows = stations.length + 1; // + transports
-  const left = 70, top = 20, rowH = 28, width = Math.max(600, box.clientWidth - 10);
-  const ends = schedule.operations.map((o) => o.end_s)
-    .concat((executed ? executed.operations : []).map((o) => o.end_s))
-    .concat(schedule.transports.map((t) => t.end_s))
-    .concat(schedule.stations.map((s) => s.dissolve_s));
-  const horizon = Math.max(...ends, now || 0, 1) * 1.02;
-  const x = (t) => left + (t / horizon) * (width - left - 10);
-  const svg = el("svg", { width, height: top + rows * rowH + 24, id: "gantt-svg",
-    role: "img", "aria-label": "Gantt chart of plan and execution" });
-  const rowOf = (station) => stations.indexOf(station);
-  stations.forEach((s, i) => {
-    svg.append(el("text", { x: 4, y: top + i * rowH + 17, class: "label" }, s));
-    svg.append(el("line", { x1: left, x2: width, y1: top + (i + 1) * rowH, y2: top + (i + 1) * rowH, class: "grid" }));
-  });
-  svg.append(el("text", { x: 4, y: top + stations.length * rowH + 17, class: "label" }, "transport"));
-  for (const s of schedule.stations) {
-    const i = rowOf(s.id);
-    svg.append(el("rect", { x: x(s.setup_start_s), y: top + i * rowH + 2, width: Math.max(1, x(s.ready_s) - x(s.setup_start_s)), height: rowH - 4, class: "setup" }));
-  }
-  for (const o of schedule.operations) {
-    const i = rowOf(o.station);
-    const r = el("rect", { x: x(o.start_s), y: top + i * rowH + 3, width: Math.max(1, x(o.end_s) - x(o.start_s)), height: (rowH - 6) / 2, class: "plan", "data-op": o.id });
-    r.append(el("title", {}, `${o.id} planned ${o.start_s.toFixed(1)}–${o.end_s.toFixed(1)} s`));
-    svg.append(r);
-  }
-  for (const t of schedule.transports) {
-    svg.append(el("rect", { x: x(t.start_s), y: top + stations.length * rowH + 3, width: Math.max(1, x(t.end_s) - x(t.start_s)), height: (rowH - 6) / 2, class: "plan transport" }));
-  }
-  if (executed) {
-    for (const o of executed.operations) {
-      const i = rowOf(o.station);
-      const r = el("rect", { x: x(o.start_s), y: top + i * rowH + 3 + (rowH - 6) / 2, width: Math.max(1, x(o.end_s) - x(o.start_s)), height: (rowH - 6) / 2, class: "exec", "data-op": o.id });
-      r.append(el("title", {}, `${o.id} executed ${o.start_s.toFixed(1)}–${o.end_s.toFixed(1)} s`));
-      svg.append(r);
-    }
-  }
-  const axisY = top + rows * rowH;
-  const step = niceStep(horizon / 8);
-  for (let t = 0; t <= horizon; t += step) {
-    svg.append(el("line", { x1: x(t), x2: x(t), y1: top, y2: axisY, class: "tick" }));
-    svg.append(el("text", { x: x(t) - 10, y: axisY + 16, class: "axis" }, String(Math.round(t))));
-  }
-  if (now) svg.append(el("line", { x1: x(now), x2: x(now), y1: top - 6, y2: axisY, class: "now", id: "gantt-now" }));
-  box.replaceChildren(svg);
-}
-
-function niceStep(raw) {
-  const p = Math.pow(10, Math.floor(Math.log10(Math.max(raw, 1e-9))));
-  for (const m of [1, 2, 5, 10]) if (m * p >= raw) return m * p;
-  return 10 * p;
-}
-
-async function refreshGantt(status) {
-  if (status && status.configured) {
-    const rec = await api("GET", "/simulation/record");
-    if (rec.ok) {
-      plan = rec.data.schedule;
-      drawGantt(rec.data.schedule, rec.data.executed, status.time_s);
-      return;
-    }
-  }
-  const res = await api("GET", "/schedule");
-  const key = res.ok ? JSON.stringify([res.data.makespan_s, res.data.operations.length, res.data.solve_time_s]) : "none";
-  if (key === scheduleKey && !status) return;
-  scheduleKey = key;
-  plan = res.ok ? res.data : null;
-  drawGantt(plan, null, status ? status.time_s : 0);
-}
-
-// -- holons --------------------------------------------------------------------------------
-
-function holonRow(h) {
-  const tr = document.createElement("tr");
-  tr.dataset.holon = h.id;
-  const state = h.state || "–";
-  const cells = [h.id, h.kind.replace("Holon", ""), state, h.since_s === null ? "–" : h.since_s.toFixed(1), ""];
-  for (const text of cells) {
-    const td = document.createElement("td");
-    td.textContent = text;
-    tr.append(td);
-  }
-  tr.children[2].className = "state state-" + state;
-  if (h.kind === "OrderHolon") {
-    for (const cmd of ["pause", "unpause"]) {
-      const b = document.createElement("button");
-      b.textContent = cmd;
-      b.className = "holon-" + cmd;
-      b.addEventListener("click", () => command("POST", `/holons/${encodeURIComponent(h.id)}/${cmd}`));
-      tr.lastChild.append(b);
-    }
-  }
-  return tr;
-}
-
-async function refreshHolons() {
-  const res = await api("GET", "/holons");
-  if (!res.ok) return;
-  const rows = res.data.filter((h) => OPERATIONAL.includes(h.kind));
-  rows.sort((a, b) => OPERATIONAL.indexOf(a.kind) - OPERATIONAL.indexOf(b.kind) || a.id.localeCompare(b.id));
-  if (rows.length) $("holon-rows").replaceChildren(...rows.map(holonRow));
 }
 
 // -- disruptions ---------------------------------------------------------------------------
@@ -298,51 +138,137 @@ async function injectFailure(e) {
   const res = await api("POST", "/disruptions", body);
   if (!res.ok) return explain($("disruption-status"), res);
   say($("disruption-status"), "Failure injected: " + describe(res.data));
-  refreshDisruptions();
+  refresh();
 }
 
-async function refreshDisruptions() {
-  const res = await api("GET", "/disruptions");
-  if (!res.ok) return;
-  const list = res.data;
+function drawDisruptions(list) {
   $("disruption-table").hidden = list.length === 0;
-  const fmt = (x) => (x === null || x === undefined ? "–" : Number(x).toFixed(1));
   $("disruption-rows").replaceChildren(...list.map((d) => {
     const tr = document.createElement("tr");
     tr.dataset.disruption = String(d.id);
     const pred = d.predicted ? Object.entries(d.predicted).map(([k, v]) => `${k} ${fmt(v)}`).join(", ") : "–";
     const at = d.at_s === null || d.at_s === undefined ? `end of ${d.at_operation_end}` : fmt(d.at_s);
     for (const text of [d.id, d.unit, d.station || "–", at, d.strategy || `(${d.requested} asked)`, d.chosen_by,
-      pred, fmt(d.handling_duration_s), d.replacement || "–", d.status]) {
-      const td = document.createElement("td");
-      td.textContent = String(text);
-      tr.append(td);
-    }
+      pred, fmt(d.handling_duration_s), d.replacement || "–", d.status]) cell(tr, String(text));
     tr.lastChild.className = "disruption-" + d.status;
     return tr;
   }));
 }
 
-// -- the live loop ------------------------------------------------------------------------
+// -- simulation control -------------------------------------------------------------------
 
-let busy = false;
-async function tick() {
-  if (busy) return;
-  busy = true;
-  try {
-    const res = await api("GET", "/simulation");
-    if (res.ok) {
-      const s = res.data;
-      $("sim-state").textContent = s.state + (s.error ? " (" + s.error + ")" : "");
-      $("sim-time").textContent = s.time_s.toFixed(1);
-      document.body.dataset.simulation = s.state;
-      await refreshGantt(s.configured ? s : null);
-      if (s.configured) await refreshHolons();
-      await refreshDisruptions();
-    }
-  } finally {
-    busy = false;
+async function command(method, path, body) {
+  const res = await api(method, path, body);
+  if (!res.ok) explain($("job"), res);
+  await refresh();
+  refreshDetail();
+}
+setCommandHandler(command);
+
+$("sim-start").addEventListener("click", () =>
+  command("POST", "/simulation/start", { speed: Number($("speed").value) }));
+$("sim-pause").addEventListener("click", () => command("POST", "/simulation/pause"));
+$("sim-reset").addEventListener("click", () => command("POST", "/simulation/reset"));
+$("sim-jump").addEventListener("click", () =>
+  command("PUT", "/simulation/time", { time_s: Number($("sim-set").value) }));
+
+// The scrub bar: dragging shows the floor at that moment from what the page holds; letting go
+// sets the simulation's time there (backwards: the service replays the execution up to it).
+$("scrub").addEventListener("input", () => {
+  scrubbing = true;
+  $("scrub-time").textContent = Number($("scrub").value).toFixed(1);
+});
+$("scrub-live").addEventListener("click", () => { scrubbing = false; });
+$("scrub").addEventListener("change", async () => {
+  await command("PUT", "/simulation/time", { time_s: Number($("scrub").value) });
+  scrubbing = false;
+});
+
+// -- the floor map ---------------------------------------------------------------------------
+
+function showFloor(model) {
+  if (!window.FloorMap) return;
+  if (!floor) {
+    $("floor-map").replaceChildren(); // the placeholder text
+    floor = window.FloorMap.create($("floor-map"), model);
+    window.lmasFloor = floor; // for the page benchmark and the tests
+    floor.onSelect = (id) => showHolon(holonOf.get(id) || id);
+  } else {
+    floor.setModel(model);
   }
+  horizon = Math.max(model.horizon_s || 0, model.now_s || 0);
+  $("scrub").max = String(Math.max(1, horizon));
+}
+
+// -- reading the views -----------------------------------------------------------------------
+
+let pending = null;
+let again = false;
+
+// Re-reads every view (those unchanged answer 304 and are not redrawn). Calls while one runs
+// are folded into one more pass after it.
+async function refresh(opts = {}) {
+  if (opts.plan) forget("/schedule");
+  if (pending) {
+    again = true;
+    return pending;
+  }
+  pending = (async () => {
+    try {
+      do {
+        again = false;
+        await readAll(opts);
+      } while (again);
+    } finally {
+      pending = null;
+    }
+  })();
+  return pending;
+}
+
+async function readAll(opts) {
+  const res = await api("GET", "/simulation");
+  if (!res.ok) return;
+  const s = res.data;
+  setClock(s);
+  $("sim-state").textContent = s.state + (s.error ? " (" + s.error + ")" : "");
+  document.body.dataset.simulation = s.state;
+  if (s.configured) {
+    const rec = await api("GET", "/simulation/record");
+    if (rec.ok && (rec.changed || opts.plan)) drawGantt(rec.data.schedule, rec.data.executed, s.time_s);
+    const holons = await api("GET", "/holons");
+    if (holons.ok && holons.changed) drawHolons(holons.data);
+  } else {
+    const plan = await api("GET", "/schedule");
+    if (plan.changed || opts.plan) drawGantt(plan.ok ? plan.data : null, null, 0);
+  }
+  const fl = await api("GET", "/floor");
+  if (fl.ok && fl.changed) showFloor(fl.data);
+  const orders = await api("GET", "/orders");
+  if (orders.ok && orders.changed) drawOrders(orders.data);
+  const curve = await api("GET", "/planning/history");
+  if (curve.changed) drawCurve(curve.ok ? curve.data : null);
+  const d = await api("GET", "/disruptions");
+  if (d.ok && d.changed) drawDisruptions(d.data);
+}
+
+// -- the live loop ---------------------------------------------------------------------------
+
+let soon = null;
+function refreshSoon() {
+  if (soon === null) soon = setTimeout(() => { soon = null; refresh(); }, 250);
+}
+
+function frame() {
+  const t = scrubbing ? Number($("scrub").value) : clockNow();
+  if (floor) floor.draw(t);
+  moveNow(t);
+  $("sim-time").textContent = t.toFixed(1);
+  if (!scrubbing) {
+    $("scrub").value = String(t);
+    $("scrub-time").textContent = t.toFixed(1);
+  }
+  requestAnimationFrame(frame);
 }
 
 function init() {
@@ -352,9 +278,25 @@ function init() {
     $("token").addEventListener("change", () => sessionStorage.setItem("lmas-token", $("token").value));
   }
   $("disruption-form").addEventListener("submit", injectFailure);
+  $("detail-close").addEventListener("click", closeDetail);
   api("GET", "/knowledge/summary").then((res) => { if (res.ok) showCase(res); });
-  tick();
-  setInterval(tick, 700);
+  let poll = null;
+  connect({
+    onTransition: (e) => {
+      applyTransition(e);
+      advanceClock(e.time_s);
+      refreshSoon();
+    },
+    onStatus: (s) => {
+      setClock(s);
+      if (poll !== null) { clearInterval(poll); poll = null; }
+      refresh();
+    },
+    // the stream is down (the browser retries it): read the views every few seconds meanwhile
+    onError: () => { if (poll === null) poll = setInterval(refresh, 3000); },
+  });
+  refresh({ plan: true });
+  requestAnimationFrame(frame);
 }
 
 init();

@@ -1,0 +1,73 @@
+"""Headless Chromium for the operator-page tests and the page benchmark (Debian's chromium,
+driven by Playwright). Screenshots go to a temporary folder, or to docs/screenshots/ when
+LMAS_SCREENSHOTS=docs (how the ones in docs/ were made)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from playwright import sync_api
+
+from support.paths import ROOT
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# `make test` installs Debian's chromium where it may (root, as on CI); on CI it must be there.
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None and not os.environ.get("CI"),
+    reason="Debian's chromium is not installed (apt-get install chromium)",
+)
+SHOTS = (
+    ROOT / "docs" / "screenshots"
+    if os.environ.get("LMAS_SCREENSHOTS") == "docs"
+    else Path(tempfile.mkdtemp(prefix="lmas-screenshots-"))
+)
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-dev-shm-usage",
+    "--disable-background-networking",
+    "--no-first-run",
+]
+
+
+@contextmanager
+def open_page(url: str, *, width: int = 1400, height: int = 1000) -> Iterator[sync_api.Page]:
+    """A page at `url`; on leaving, the page must not have thrown a JavaScript error, and no
+    request may have gone to another host than the server's."""
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        page = browser.new_context(viewport={"width": width, "height": height}).new_page()
+        page.set_default_timeout(60_000)
+        errors: list[str] = []
+        outside: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        origin = url.split("/", 3)[:3]
+        page.on(
+            "request",
+            lambda r: None if r.url.split("/", 3)[:3] == origin else outside.append(r.url),
+        )
+        page.goto(url)
+        try:
+            yield page
+        finally:
+            browser.close()
+        assert errors == [], errors
+        assert outside == [], outside
+
+
+def shot(page: sync_api.Page, name: str, selector: str | None = None) -> Path:
+    """A screenshot of the whole page, or of the element `selector` only."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    path = SHOTS / name
+    if selector is None:
+        page.screenshot(path=str(path), full_page=True)
+    else:
+        page.locator(selector).screenshot(path=str(path))
+    return path

@@ -252,6 +252,11 @@ CASES: list[tuple[str, Callable[[Files], Any], tuple[str, str, str]]] = [
         lambda fs: fs["customer_order.json"]["optimization"].update(time_limit_s=0),
         ("customer_order.json", "/optimization/time_limit_s", "time-limit-positive"),
     ),
+    (
+        "unknown objective",
+        lambda fs: fs["customer_order.json"]["optimization"].update(objective="fastest"),
+        ("customer_order.json", "/optimization/objective", "objective-allowed"),
+    ),
     # -- SHACL: structure -----------------------------------------------------------------
     (
         "precedence cycle",

@@ -49,12 +49,14 @@ def problem(
     violations: list[dict[str, str]] | None = None,
     instance: str | None = None,
     headers: dict[str, str] | None = None,
+    fields: dict[str, Any] | None = None,
 ) -> JSONResponse:
     body: dict[str, Any] = {
         "type": TYPE_BASE + rule,
         "title": _TITLES.get(status, "Error"),
         "status": status,
         "detail": detail,
+        **(fields or {}),
     }
     if instance:
         body["instance"] = instance
@@ -106,7 +108,7 @@ def _request_invalid(request: Request, exc: RequestValidationError) -> JSONRespo
 
 def _service_error(request: Request, exc: ServiceError) -> JSONResponse:
     status = 404 if isinstance(exc, NotFound) else 409 if isinstance(exc, Conflict) else 400
-    return problem(status, exc.rule, exc.message, instance=request.url.path)
+    return problem(status, exc.rule, exc.message, instance=request.url.path, fields=exc.fields)
 
 
 def _protocol_error(request: Request, exc: ProtocolError) -> JSONResponse:

@@ -29,6 +29,8 @@ class Problem(BaseModel):
     detail: str
     instance: str | None = None
     violations: list[ViolationOut] = []
+    state: str | None = None  # a refused holon command: the holon's state
+    allowed: list[str] | None = None  # ... and the commands it accepts now
 
 
 def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -119,6 +121,17 @@ class Progress(BaseModel):
     solutions: int
 
 
+class LiveReplan(BaseModel):
+    mode: str = Field(description="replan | append")
+    now_s: float = Field(description="the execution's time when the state was taken")
+    commit_s: float = Field(description="t_c: what starts before it kept its plan")
+    charge_s: float = Field(description="simulated seconds charged for the planning")
+    planning_wall_s: float
+    attempts: int = Field(description="re-plans needed (a paced run passed t_c meanwhile)")
+    makespan_s: float | None
+    churn: int | None
+
+
 class PlanResult(BaseModel):
     status: str
     makespan_s: float | None
@@ -126,6 +139,14 @@ class PlanResult(BaseModel):
     gap: float | None
     solve_time_s: float
     reasons: Any = None
+    live: LiveReplan | None = Field(
+        None, description="planned into the running execution (orders during a run)"
+    )
+    churn: int | None = Field(
+        None,
+        description="live re-plans: not-yet-started operations that changed station, units "
+        "or start by more than 60 s",
+    )
 
 
 class JobOut(BaseModel):
@@ -280,9 +301,16 @@ class PlannedActivity(BaseModel):
 
 
 class HolonCommand(BaseModel):
-    name: str = Field(description="pause | unpause | replan")
+    name: str = Field(
+        description="pause | unpause | replan | update_schedule (order holons); pause | "
+        "unpause | resetup | replan | update_schedule (station holons); abort (equipment)"
+    )
     method: str
     path: str
+
+
+#: holon class (e.g. StationHolon) -> state (e.g. IDLE) -> the commands that state allows
+HolonCommandTable = dict[str, dict[str, list[str]]]
 
 
 class HolonDetail(HolonOut):

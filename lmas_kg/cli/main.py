@@ -56,7 +56,13 @@ def _add_simple_commands(sub: Subparsers) -> None:
     p.add_argument("--time-limit", type=float, default=None, help="seconds (default: the case's)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--history", default=None, help="folder for the optimisation history (R30)")
-    p.add_argument("--quiet", action="store_true", help="no live progress line")
+    p.add_argument(
+        "--objective",
+        choices=("makespan", "weighted_tardiness"),
+        default=None,
+        help="what to minimise (default: the case's optimization.objective)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no live progress line, no order table")
     p.set_defaults(handler=_plan)
 
     p = sub.add_parser("check-schedule", help="check a schedule against planning.md's rules")

@@ -47,6 +47,30 @@ def summary(schedule: Schedule) -> str:
     )
 
 
+def objective_line(schedule: Schedule) -> str | None:
+    """The weighted tardiness and its bound (None under `makespan`: the summary says it)."""
+    if schedule.objective == "makespan" or schedule.objective_value is None:
+        return None
+    bound = "-" if schedule.objective_bound is None else f"{schedule.objective_bound:.1f} s"
+    return (
+        f"objective {schedule.objective}: {schedule.objective_value:.1f} s "
+        f"(bound {bound}; lower bound and gap above are the makespan's)"
+    )
+
+
+def order_lines(schedule: Schedule) -> list[str]:
+    """One line per order: planned completion, due date, lateness, tardiness, priority."""
+    lines = []
+    for o in schedule.orders:
+        due = "-" if o.latest_finish_s is None else f"{o.latest_finish_s:.1f}"
+        late = "-" if o.lateness_s is None else f"{o.lateness_s:+.1f}"
+        lines.append(
+            f"  {o.order}: done {o.planned_completion_s:.1f} s, due {due}, "
+            f"lateness {late}, tardiness {o.tardiness_s:.1f} s, priority {o.priority}"
+        )
+    return lines
+
+
 def run_plan(args: argparse.Namespace) -> int:
     from lmas_kg.knowledge.loading import load_case, read_case
     from lmas_kg.knowledge.store import KnowledgeStore
@@ -67,7 +91,13 @@ def run_plan(args: argparse.Namespace) -> int:
     limit = args.time_limit or case.orders.optimization.time_limit_s
     live = sys.stderr.isatty()
     progress = None if args.quiet else (_live_progress_line if live else _ProgressLog())
-    schedule = plan(case, time_limit_s=limit, threads=args.threads, progress=progress)
+    schedule = plan(
+        case,
+        time_limit_s=limit,
+        threads=args.threads,
+        progress=progress,
+        objective=args.objective,
+    )
     if progress is not None and live:
         print(file=sys.stderr)
     store_schedule(store, schedule)
@@ -79,6 +109,9 @@ def run_plan(args: argparse.Namespace) -> int:
         folder = save_history(Path(args.history), case, PlanningProblem.from_case(case), stored)
         print(f"history: {folder}")
     print(summary(stored))
+    if not args.quiet:
+        for line in filter(None, [objective_line(stored), *order_lines(stored)]):
+            print(line)
     if schedule.status == "infeasible":
         for reason in schedule.extra.get("reasons", []):
             print(f"  {reason}", file=sys.stderr)

@@ -41,10 +41,25 @@ def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         "LOCAL_FIX, REORGANIZATION or AUTO (default); repeatable",
     )
     p.add_argument(
+        "--order",
+        action="append",
+        default=[],
+        metavar="FILE@t=SECONDS",
+        help="a customer_order.json arriving at simulated time SECONDS, planned from the "
+        "state while the plan runs; repeatable (those at one time are planned together)",
+    )
+    p.add_argument(
+        "--live-mode",
+        choices=("replan", "append"),
+        default="replan",
+        help="how arriving orders are planned: replan all unstarted work (default) or "
+        "append the new work after the running plan",
+    )
+    p.add_argument(
         "--replan-limit",
         type=float,
         default=None,
-        help="re-planning seconds (default --time-limit)",
+        help="re-planning seconds, for a failure or arriving orders (default --time-limit)",
     )
     p.add_argument(
         "--charge-factor",
@@ -85,6 +100,12 @@ def report(record: ExecutionRecord) -> str:
         + (f", {x['planning_wall_s']:.1f} s planning" if x.get("planning_wall_s") else "")
         + f"   ({num(x.get('simulated_s_per_wall_s'), '')} simulated s per wall s)",
     ]
+    for r in x.get("live_replans", []):
+        lines.append(
+            f"  orders at {r['at_s']:.1f} s    {', '.join(r['orders'])}: {r['mode']}, "
+            f"planned in {r['planning_wall_s']:.1f} s (charged {r['charge_s']:.1f} s), "
+            f"makespan {num(r['makespan_s'])}, churn {r['churn']}"
+        )
     for d in record.disruptions:
         if d.get("strategy") is None:
             continue
@@ -104,12 +125,13 @@ def _run(args: argparse.Namespace) -> int:
     from lmas_kg.disruption import FailureSpecError, parse_failure
     from lmas_kg.knowledge.case import Case, read_json_files
     from lmas_kg.planning.schedule import Schedule
-    from lmas_kg.service.run_case import RunError, run_case, write_outputs
+    from lmas_kg.service.run_case import RunError, parse_order_arrival, run_case, write_outputs
     from lmas_kg.simulation.noise import NoiseError
 
     try:
         failures = [parse_failure(f) for f in (getattr(args, "fail", None) or [])]
-    except FailureSpecError as exc:
+        orders = [parse_order_arrival(o) for o in (getattr(args, "order", None) or [])]
+    except (FailureSpecError, RunError) as exc:
         print(f"lmas run: {exc}", file=sys.stderr)
         return 1
     disruption = {
@@ -131,6 +153,14 @@ def _run(args: argparse.Namespace) -> int:
             schedule=schedule,
             failures=failures,
             disruption=disruption,
+            orders=orders,
+            live={
+                "mode": getattr(args, "live_mode", "replan"),
+                "time_limit_s": disruption["replan_limit_s"],
+                "charge_factor": disruption["charge_factor"],
+                "charge_s": disruption["charge_s"],
+                "seed": args.seed,
+            },
         )
     except (RunError, NoiseError, OSError, ValueError) as exc:
         print(f"lmas run: {exc}", file=sys.stderr)

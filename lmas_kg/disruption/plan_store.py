@@ -7,12 +7,15 @@ over (found by its position in the old lists) and gives new activities fresh one
 (`transport/r2-5`), so nothing that has begun is mistaken for something new.
 
 `put_in_force` then lets the broker hand out the new local schedules: station holons for
-new stations, the local schedules re-read from the graph, the planned wake-ups of the old
-plan cancelled and those of the new plan registered (only for what has not begun).
+new stations (and holons for orders that arrived during the run, brought to their starting
+states as at the start), the local schedules re-read from the graph, the planned wake-ups
+of the old plan cancelled and those of the new plan registered (only for what has not
+begun). `stored_iris` reads the IRIs of the plan in force back from the plan graph.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 
 import pyoxigraph as ox
@@ -29,6 +32,14 @@ from lmas_kg.planning.schedule import PlannedTransport, Schedule
 
 STATION_INIT = state_iri("station", "INIT")
 STATION_RESOLVED = state_iri("station", "RESOLVED")
+# the starting steps of an order's holons: the broker's (holons/broker.py `configure`), and
+# a part's "in place" (holons/part.py: parts are at their station from the start)
+_STARTING_STEPS = (
+    ("order", "OrderHolon", (("PLANNABLE", "init()"), ("PLANNED", "plan(): schedule received"))),
+    ("sub-assembly", "SubAssemblyHolon", (("IDLE", "init()"),)),
+    ("part", "PartHolon", (("IDLE", "init()"), ("PLANNED", "in place"))),
+)
+_REVISION = re.compile(r"/r(\d+)-\d+$")
 
 
 def default_iris(schedule: Schedule) -> tuple[list[str], list[str]]:
@@ -77,6 +88,22 @@ def match_iris(
     return moves, transports
 
 
+def stored_iris(store: KnowledgeStore) -> tuple[list[str], list[str]]:
+    """The IRIs of the plan in force's equipment moves and transports, by position."""
+    found: dict[str, list[str]] = {"move": [], "transport": []}
+    for r in store.select(render_query("disruption/plan_activity_iris")):
+        found[bound(r, "kind")].append(bound(r, "activity"))
+    return found["move"], found["transport"]
+
+
+def revision_of(move_iris: Sequence[str], transport_iris: Sequence[str]) -> int:
+    """The latest revision that named one of these IRIs (`match_iris`; 0: none)."""
+    return max(
+        (int(m.group(1)) for it in (*move_iris, *transport_iris) if (m := _REVISION.search(it))),
+        default=0,
+    )
+
+
 def store_plan(
     store: KnowledgeStore,
     schedule: Schedule,
@@ -118,6 +145,17 @@ def store_plan(
         )
 
 
+def start_new_order_holons(system: HolonSystem) -> None:
+    """Holons for the orders (their sub-assemblies and parts) that arrived during the run,
+    brought to their starting states as the broker does at the start."""
+    system.store.update(render_query("disruption/create_order_holons"))
+    for kind, cls, steps in _STARTING_STEPS:
+        init = iri(state_iri(kind, "INIT"))
+        for row in system.select("holons_in_state", **{"class": iri(ns.HOL + cls), "state": init}):
+            for to, cause in steps:
+                system.fire(bound(row, "holon"), kind, to, f"broker: {cause}")
+
+
 def cancel_planned_wakeups(system: HolonSystem) -> int:
     """Cancel every wake-up the broker registered for the plan (planned times reached)."""
     publish = system.bus.publish
@@ -129,6 +167,7 @@ def cancel_planned_wakeups(system: HolonSystem) -> int:
 def put_in_force(system: HolonSystem) -> None:
     """The broker distributes the plan now in the plan graph to the running holons."""
     system.store.update(render_query("disruption/create_station_holons"))
+    start_new_order_holons(system)
     local = system.local
     local.__dict__.update(broker.read_local_schedules(system).__dict__)
     cancel_planned_wakeups(system)

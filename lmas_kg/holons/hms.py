@@ -1,9 +1,12 @@
 """HMS holon: the snapshot of every holon's state and data, from the graph alone (R48),
-and the operator services on order holons (R35, thesis figure 45): pause, unpause,
-replan and update_schedule."""
+and the operator services (R35, R37, thesis figures 36 and 45): order holons pause,
+unpause, replan and update_schedule; station holons pause, unpause, resetup, replan and
+update_schedule; equipment holons abort (carried out by the disruption layer, see
+`lmas_kg.service.execution`)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from lmas_kg.holons.context import HolonSystem
@@ -44,44 +47,130 @@ def snapshot(store: KnowledgeStore) -> dict[str, HolonView]:
     return out
 
 
-# -- services (R35) -------------------------------------------------------------
+# -- services (R35, R37) ---------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class OrderCommand:
-    """An operator service of an order holon: the state it moves the holon to and the one
-    it expects it in (None: any state the state model lets go to `to`)."""
+class HolonCommand:
+    """An operator service: the state it moves the holon to and the states it accepts it in
+    (None: any state the state model lets go to `to`)."""
 
     to: str
-    expected: str | None
+    accepted_in: tuple[str, ...] | None
 
 
-#: the order holons' services, as `pause`, `unpause` and `replan` fire them
-ORDER_COMMANDS = {
-    "pause": OrderCommand("PAUSED", expected="IN_PROCESS"),
-    "unpause": OrderCommand("IN_PROCESS", expected="PAUSED"),
-    "replan": OrderCommand("IN_REPLAN", expected=None),
+#: holon kind -> its operator services; the one table both the guard and `allowed_commands`
+#: read. A station's unpause goes to IN_PROCESS instead when it holds an operation (the
+#: state model allows both from PAUSED).
+COMMANDS: dict[str, dict[str, HolonCommand]] = {
+    "order": {
+        "pause": HolonCommand("PAUSED", ("IN_PROCESS",)),
+        "unpause": HolonCommand("IN_PROCESS", ("PAUSED",)),
+        "replan": HolonCommand("IN_REPLAN", None),
+        "update_schedule": HolonCommand("PLANNED", ("IN_REPLAN",)),
+    },
+    "station": {
+        "pause": HolonCommand("PAUSED", ("IDLE", "IN_PROCESS")),
+        "unpause": HolonCommand("IDLE", ("PAUSED",)),
+        "resetup": HolonCommand("IN_SETUP", ("IN_REPLAN",)),
+        "replan": HolonCommand("IN_REPLAN", ("IDLE",)),
+        "update_schedule": HolonCommand("IDLE", ("IN_REPLAN",)),
+    },
+    "equipment": {
+        "abort": HolonCommand("FAILURE", ("IN_MOTION", "SETUP", "IN_PROCESS")),
+    },
+}
+ORDER_COMMANDS = COMMANDS["order"]
+#: the HOLLONTO class's local name -> the holon kind of `COMMANDS` and `state_iri`
+KIND_OF_CLASS = {
+    "OrderHolon": "order",
+    "StationHolon": "station",
+    "AssemblyEquipmentHolon": "equipment",
 }
 
 
-def allowed_commands(store: KnowledgeStore, state: str | None) -> list[str]:
-    """The services an order holon in `state` (a state name) accepts now: the guard of
-    `transition.rq` asked ahead (the expected state, and `hol:allowsTransitionTo` in the
-    ontology graph)."""
-    if state is None:
+class CommandRefused(RuntimeError):
+    """The holon's state does not allow the command now; nothing was changed."""
+
+    def __init__(self, holon_id: str, state: str | None, allowed: list[str]) -> None:
+        super().__init__(f"{holon_id} is {state or 'without a state'}: allowed now: "
+                         + (", ".join(allowed) or "none"))  # fmt: skip
+        self.state = state
+        self.allowed = allowed
+
+
+def _model_allows(store: KnowledgeStore, kind: str, state: str) -> set[str]:
+    """The states the state model lets `state` go to (`allowed_transitions.rq`)."""
+    query = render("allowed_transitions", **{"from": iri(state_iri(kind, state))})
+    return {state_name(bound(r, "to")) for r in store.select(query)}
+
+
+def state_allows(store: KnowledgeStore, kind: str, state: str | None) -> list[str]:
+    """The services a holon of `kind` in `state` accepts as far as its state goes: the
+    guard of `transition.rq` asked ahead (the accepted states, and
+    `hol:allowsTransitionTo` in the ontology graph)."""
+    commands = COMMANDS.get(kind, {})
+    if state is None or not commands:
         return []
-    query = render("allowed_transitions", **{"from": iri(state_iri("order", state))})
-    allowed = {state_name(bound(r, "to")) for r in store.select(query)}
+    allowed = _model_allows(store, kind, state)
     return [
         name
-        for name, command in ORDER_COMMANDS.items()
-        if command.to in allowed and command.expected in (None, state)
+        for name, command in commands.items()
+        if command.to in allowed and (command.accepted_in is None or state in command.accepted_in)
     ]
+
+
+def command_table(store: KnowledgeStore) -> dict[str, dict[str, list[str]]]:
+    """HOLLONTO class -> state -> the services its state allows (`state_allows`), for
+    every state some service of the kind is accepted in."""
+    table: dict[str, dict[str, list[str]]] = {}
+    for cls, kind in KIND_OF_CLASS.items():
+        states = _model_states(store, kind)
+        table[cls] = {s: names for s in states if (names := state_allows(store, kind, s))}
+    return table
+
+
+def _model_states(store: KnowledgeStore, kind: str) -> list[str]:
+    rows = store.select(render("model_states", state=iri(state_iri(kind, "INIT"))))
+    return sorted({state_name(bound(r, "other")) for r in rows})
+
+
+def _holds_paused_order(system: HolonSystem, station_holon: str) -> bool:
+    paused = state_iri("order", "PAUSED")
+    return any(
+        system.writer.current.get(system.local.ops[op].order_holon) == paused
+        for op in _station_ops(system.world.held, system, station_holon)
+    )
+
+
+def _station_ops(ops: Iterable[str], system: HolonSystem, station_holon: str) -> list[str]:
+    return [op for op in list(ops) if system.local.ops[op].station_holon == station_holon]
+
+
+def holon_allows(system: HolonSystem, kind: str, holon: str, state: str | None) -> list[str]:
+    """The services holon `holon` accepts now: `state_allows`, and for a station what an
+    operator command holds: only the operator's pause is unpaused (not a station its
+    order holon paused, nor one holding a paused order's operation), only the operator's
+    replan is ended with resetup or update_schedule (not a reorganisation's)."""
+    names = state_allows(system.store, kind, state)
+    if kind != "station":
+        return names
+    hold = system.operator_holds.get(holon)
+
+    def accepted(name: str) -> bool:
+        if name == "unpause":
+            return hold == "pause" and not _holds_paused_order(system, holon)
+        if name in ("resetup", "update_schedule"):
+            return hold == "replan"
+        return True
+
+    return [n for n in names if accepted(n)]
 
 
 def _fire_command(system: HolonSystem, holon: str, name: str, cause: str) -> None:
     command = ORDER_COMMANDS[name]
-    system.fire(holon, "order", command.to, cause, expected=command.expected)
+    expected = None if command.accepted_in is None else command.accepted_in[0]
+    system.fire(holon, "order", command.to, cause, expected=expected)
 
 
 def _order_holon(system: HolonSystem, order_id: str) -> tuple[str, str]:
@@ -110,8 +199,7 @@ def pause(system: HolonSystem, order_id: str) -> None:
     _fire_command(system, holon, "pause", "pause(): operator")
     for op in _running_ops(system, order):
         o = system.local.ops[op]
-        system.fire(o.station_holon, "station", "PAUSED", f"pause(): {o.id}", expected="IN_PROCESS")
-        system.world.hold(op)
+        _hold_operation(system, op, f"pause(): {o.id}")
     idle = state_iri("sub-assembly", "IDLE")
     for sub in _subs(system, order):
         if system.writer.current.get(sub) == idle:
@@ -119,6 +207,8 @@ def pause(system: HolonSystem, order_id: str) -> None:
 
 
 def unpause(system: HolonSystem, order_id: str) -> None:
+    """unpause(): the order goes on; its suspended operations resume, but those on a
+    station the operator paused (they wait for the station's unpause)."""
     holon, order = _order_holon(system, order_id)
     paused = state_iri("sub-assembly", "PAUSED")
     for sub in _subs(system, order):
@@ -126,10 +216,23 @@ def unpause(system: HolonSystem, order_id: str) -> None:
             system.fire(sub, "sub-assembly", "IDLE", "unpause(): operator", expected="PAUSED")
     for op in list(system.world.held):
         o = system.local.ops[op]
-        if o.order == order:
-            system.fire(o.station_holon, "station", "IN_PROCESS", f"unpause(): {o.id}")
-            system.world.release(op)
+        if o.order == order and system.operator_holds.get(o.station_holon) != "pause":
+            _release_operation(system, op, f"unpause(): {o.id}")
     _fire_command(system, holon, "unpause", "unpause(): operator")
+
+
+def _hold_operation(system: HolonSystem, op: str, cause: str) -> None:
+    """The running operation `op` is suspended: its station PAUSED, its processing clock
+    stopped (the world keeps the processing time left)."""
+    o = system.local.ops[op]
+    system.fire(o.station_holon, "station", "PAUSED", cause, expected="IN_PROCESS")
+    system.world.hold(op)
+
+
+def _release_operation(system: HolonSystem, op: str, cause: str) -> None:
+    o = system.local.ops[op]
+    system.fire(o.station_holon, "station", "IN_PROCESS", cause, expected="PAUSED")
+    system.world.release(op)
 
 
 def replan(system: HolonSystem, order_id: str) -> None:
@@ -140,7 +243,89 @@ def replan(system: HolonSystem, order_id: str) -> None:
 
 
 def update_schedule(system: HolonSystem, order_id: str) -> None:
-    """update_schedule(): the order has its schedule again (PLANNED) and resumes. The plan
-    in force stays the plan graph's; a reorganisation replaces that graph first."""
+    """update_schedule(): the order has its schedule again (PLANNED) and resumes. The
+    holons read their part of the plan in force from the plan graph as they go, so this
+    re-sends nothing: a reorganisation replaces that graph first."""
     holon, _ = _order_holon(system, order_id)
-    system.fire(holon, "order", "PLANNED", "update_schedule(): operator", expected="IN_REPLAN")
+    _fire_command(system, holon, "update_schedule", "update_schedule(): operator")
+
+
+# -- station services (R35, R37) -----------------------------------------------------
+
+
+def _station_holon(system: HolonSystem, station_id: str) -> tuple[str, str]:
+    station = ns.instance_iri("station", station_id)
+    st = system.local.stations.get(station)
+    if st is None:
+        raise KeyError(f"no station holon for {station_id!r}")
+    return st.holon, station
+
+
+def pause_station(system: HolonSystem, station_id: str) -> None:
+    """pause(): nothing new starts on the station (its operations need it IDLE); the
+    operation it runs is suspended, as an order holon's pause suspends it."""
+    holon, _ = _station_holon(system, station_id)
+    running = _station_ops(system.world.running, system, holon)
+    if running:
+        for op in running:
+            _hold_operation(system, op, f"pause(): operator, {system.local.ops[op].id}")
+    else:
+        system.fire(holon, "station", "PAUSED", "pause(): operator", expected="IDLE")
+    system.operator_holds[holon] = "pause"
+
+
+def unpause_station(system: HolonSystem, station_id: str) -> None:
+    """unpause(): the suspended operation resumes (IN_PROCESS), or the station is IDLE."""
+    holon, _ = _station_holon(system, station_id)
+    held = _station_ops(system.world.held, system, holon)
+    if held:
+        for op in held:
+            _release_operation(system, op, f"unpause(): operator, {system.local.ops[op].id}")
+    else:
+        system.fire(holon, "station", "IDLE", "unpause(): operator", expected="PAUSED")
+    system.operator_holds.pop(holon, None)
+
+
+def replan_station(system: HolonSystem, station_id: str) -> None:
+    """replan(): the station waits for a schedule (IN_REPLAN): nothing new starts on it
+    until `update_schedule` or `resetup`. The state model lets only a station without a
+    running operation go IN_REPLAN, so it is accepted when the station is IDLE."""
+    holon, _ = _station_holon(system, station_id)
+    system.fire(holon, "station", "IN_REPLAN", "replan(): operator", expected="IDLE")
+    system.operator_holds[holon] = "replan"
+
+
+def resetup_station(system: HolonSystem, station_id: str) -> None:
+    """resetup(): the station sets up again (IN_SETUP, its setup time, then IDLE); its
+    units stay in it (SETUP)."""
+    holon, station = _station_holon(system, station_id)
+    system.fire(holon, "station", "IN_SETUP", "resetup(): operator", expected="IN_REPLAN")
+    system.operator_holds.pop(holon, None)
+    system.world.resetup(station)
+
+
+def update_station_schedule(system: HolonSystem, station_id: str) -> None:
+    """update_schedule(): the station has its schedule again and is IDLE; as for an order,
+    its part of the plan in force is read from the plan graph, nothing is re-sent."""
+    holon, _ = _station_holon(system, station_id)
+    system.fire(holon, "station", "IDLE", "update_schedule(): operator", expected="IN_REPLAN")
+    system.operator_holds.pop(holon, None)
+
+
+#: kind -> service -> what carries it out on the holon system (the controlled thing's id);
+#: an equipment unit's abort is the disruption layer's (a failure of the unit)
+ACTIONS: dict[str, dict[str, Callable[[HolonSystem, str], None]]] = {
+    "order": {
+        "pause": pause,
+        "unpause": unpause,
+        "replan": replan,
+        "update_schedule": update_schedule,
+    },
+    "station": {
+        "pause": pause_station,
+        "unpause": unpause_station,
+        "resetup": resetup_station,
+        "replan": replan_station,
+        "update_schedule": update_station_schedule,
+    },
+}

@@ -17,6 +17,7 @@ from lmas_kg.knowledge.query_files import dbl, iri
 
 EPS = 1e-9
 STATION_IDLE = state_iri("station", "IDLE")
+EQUIPMENT_SETUP = state_iri("equipment", "SETUP")
 
 
 def form(system: HolonSystem, station: str) -> None:
@@ -37,6 +38,8 @@ def setup_done(system: HolonSystem, station: str) -> None:
     st = system.local.stations[station]
     system.fire(st.holon, "station", "IDLE", "operate(): setup done", expected="IN_SETUP")
     for unit_holon in st.member_holons:
+        if system.writer.current.get(unit_holon) == EQUIPMENT_SETUP:
+            continue  # an operator's resetup: its units stayed in the station
         system.fire(unit_holon, "equipment", "SETUP", f"setup() in {st.id}", expected="IDLE")
 
 

@@ -15,9 +15,12 @@ from lmas_kg.planning.progress import ProgressTracker
 class _Callback(cp_model.CpSolverSolutionCallback):
     """Reports each solution to the tracker and remembers when the objective last improved."""
 
-    def __init__(self, tracker: ProgressTracker | None) -> None:
+    def __init__(
+        self, tracker: ProgressTracker | None, reported: cp_model.IntVar | None = None
+    ) -> None:
         super().__init__()
         self.tracker = tracker
+        self.reported = reported  # reported instead of the objective (None: the objective)
         self.times: list[tuple[float, int]] = []
         self.last_improvement: float | None = None
 
@@ -27,7 +30,8 @@ class _Callback(cp_model.CpSolverSolutionCallback):
             self.last_improvement = time.monotonic()
         self.times.append((self.wall_time, obj))
         if self.tracker is not None:
-            self.tracker.solution(seconds(obj))
+            shown = obj if self.reported is None else int(self.value(self.reported))
+            self.tracker.solution(seconds(shown))
 
 
 @dataclass
@@ -52,15 +56,17 @@ def run_cp_sat(
     log: bool = False,
     seed: int = 0,
     stall_s: float | None = None,
+    reported: cp_model.IntVar | None = None,
 ) -> CpRun:
     """Solve `model`; with `stall_s`, stop when no better solution came for that long
-    (twice that before the first one)."""
+    (twice that before the first one). Progress shows `reported`'s value (a makespan in
+    ticks) when given, else the objective's."""
     solver = cp_model.CpSolver()
     solver.parameters.max_time_in_seconds = max(0.1, time_limit_s)
     solver.parameters.num_workers = threads
     solver.parameters.random_seed = seed
     solver.parameters.log_search_progress = log
-    cb = _Callback(tracker)
+    cb = _Callback(tracker, reported)
     t0 = time.monotonic()
     done = threading.Event()
     watch = None

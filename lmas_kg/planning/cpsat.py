@@ -20,6 +20,13 @@ from dataclasses import dataclass, field
 
 from lmas_kg.planning.greedy import best_greedy, grasp, greedy
 from lmas_kg.planning.instance import Instance, Solution
+from lmas_kg.planning.objective import (
+    MAKESPAN,
+    improves,
+    schedule_key,
+    solution_key,
+    urgency_by_assembly,
+)
 from lmas_kg.planning.problem import PlanningProblem, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 from lmas_kg.planning.realise import Realised, Unrealisable, realise, realise_fixed
@@ -73,6 +80,8 @@ def search(
     inst = Instance.build(problem)
     tracker.set_phase("greedy")
     hint = greedy(inst)
+    if problem.objective != MAKESPAN:
+        hint = _better(inst, hint, greedy(inst, urgency=urgency_by_assembly(problem)))
     if hint is None:
         hint = best_greedy(inst, seed=seed, budget_s=min(2.0, 0.04 * time_limit_s + 0.2))
     if hint is None:
@@ -98,7 +107,7 @@ def search(
     hint, pool, runs = grasp(inst, hint, rng, grasp_end, tracker)
     for cand in pool:
         sched = realised_or_none(inst, cand, notes)
-        if sched is not None and _ms(sched) < _ms(best_sched) - 1e-9:
+        if sched is not None and _improves(problem, sched, best_sched):
             best, best_sched = cand, sched
     notes.append(f"restarts: {runs} runs, best {_ms(best_sched):.1f} s")
     open_ops = problem.open_operations
@@ -110,7 +119,7 @@ def search(
         notes.append(f"candidate station types per operation: best {candidates}")
     slots = slot_pool(inst, hint, kinds_for=kinds_for)
     mapping = map_hint(inst, slots, hint)
-    model = PlanningModel(inst, slots, horizon=hint.makespan, kinds_for=kinds_for)
+    model = PlanningModel(inst, slots, horizon=_horizon(problem, hint), kinds_for=kinds_for)
     tracker.set_phase("search")
     deadline = t0 + time_limit_s * (1.0 - tighten_share)
     if mapping is not None:
@@ -129,17 +138,17 @@ def search(
     if not optimal and time.monotonic() < deadline - 0.5:
         # the CP search stalled: spend the rest of its share on more restarts
         _, more, runs2 = grasp(inst, hint, rng, deadline, tracker)
-        ex = _better(_at(pool, 1), _at(more, 1))
-        pool = [_best_of(pool[0], more[0]), *([ex] if ex is not None else [])]
+        ex = _better(inst, _at(pool, 1), _at(more, 1))
+        pool = [_best_of(inst, pool[0], more[0]), *([ex] if ex is not None else [])]
         notes.append(f"cp-sat stalled; {runs2} more restarts")
         for cand in pool:
             sched = realised_or_none(inst, cand, notes)
-            if sched is not None and _ms(sched) < _ms(best_sched) - 1e-9:
+            if sched is not None and _improves(problem, sched, best_sched):
                 best, best_sched = cand, sched
     cp_sched = None if sol is None else realised_or_none(inst, sol, notes)
     if cp_sched is None:
         sol = None
-    elif sol is not None and _ms(cp_sched) <= _ms(best_sched) + 1e-9:
+    elif sol is not None and not _improves(problem, best_sched, cp_sched):
         best, best_sched = sol, cp_sched
     # exact travel: fix unit sequences and cells, re-optimise timing and assignment, for
     # the CP plan (the most slack in its allowances) and the best exact-greedy plan
@@ -153,7 +162,7 @@ def search(
         better = tighten(inst, cand, share, threads, tracker, seed)
         if better is not None:
             sol2, sched2 = better
-            if _ms(sched2) < _ms(best_sched) - 1e-9:
+            if _improves(problem, sched2, best_sched):
                 notes.append(f"exact travel: {_ms(best_sched):.1f} -> {_ms(sched2):.1f} s")
                 best, best_sched = sol2, sched2
     tracker.solution(_ms(best_sched))
@@ -186,18 +195,35 @@ def _ms(schedule: Schedule) -> float:
     return schedule.makespan_s
 
 
+def _improves(problem: PlanningProblem, a: Schedule, b: Schedule) -> bool:
+    """Is realised plan `a` strictly better than `b` for the problem's objective? Under
+    `makespan` exactly `makespan(a) < makespan(b) − 1e-9`."""
+    if problem.objective == MAKESPAN:
+        return _ms(a) < _ms(b) - 1e-9
+    return improves(schedule_key(problem, a), schedule_key(problem, b))
+
+
+def _horizon(problem: PlanningProblem, hint: Solution) -> int:
+    """The CP models' horizon: the hint's makespan (nothing longer can be better); under
+    `weighted_tardiness` twice that, so that a plan less tardy but longer stays open."""
+    if problem.objective == MAKESPAN:
+        return hint.makespan
+    return 2 * hint.makespan
+
+
 def _at(xs: list[Solution], i: int) -> Solution | None:
     return xs[i] if i < len(xs) else None
 
 
-def _best_of(a: Solution, b: Solution) -> Solution:
-    return a if a.makespan <= b.makespan else b
+def _best_of(inst: Instance, a: Solution, b: Solution) -> Solution:
+    """The better plan in ticks for the objective (`a` on ties)."""
+    return a if solution_key(inst, a) <= solution_key(inst, b) else b
 
 
-def _better(a: Solution | None, b: Solution | None) -> Solution | None:
+def _better(inst: Instance, a: Solution | None, b: Solution | None) -> Solution | None:
     if a is None or b is None:
         return a or b
-    return _best_of(a, b)
+    return _best_of(inst, a, b)
 
 
 def is_small(problem: PlanningProblem) -> bool:
@@ -229,7 +255,7 @@ def exact_search(
     best, best_sched = hint, real0.schedule
     slots = exact_slot_pool(inst)
     mapping = map_hint(inst, slots, best)
-    model = PlanningModel(inst, slots, horizon=best.makespan, exact=True)
+    model = PlanningModel(inst, slots, horizon=_horizon(inst.problem, best), exact=True)
     if mapping is not None:
         model.add_hint(best, mapping, real0.unit_sequences, real0.transporter_of)
     tracker.set_phase("exact")
@@ -237,10 +263,11 @@ def exact_search(
     notes.append(f"exact model {res.status} in {res.wall_s:.1f} s, {len(slots)} slots")
     if res.solution is not None:
         sched = realise(inst, res.solution).schedule
-        if _ms(sched) <= _ms(best_sched) + 1e-9:
+        if not _improves(inst.problem, best_sched, sched):
             best, best_sched = res.solution, sched
     bound = 0
-    if exact_in_ticks(inst):
+    # the model's bound bounds the makespan only when the makespan is what it minimised
+    if exact_in_ticks(inst) and inst.problem.objective == MAKESPAN:
         if res.status == "OPTIMAL":
             bound = ticks(_ms(best_sched), up=False)
         elif res.status == "FEASIBLE":
@@ -310,6 +337,32 @@ def chain_bound_s(problem: PlanningProblem) -> float:
     the stations that can coexist.
     """
     inst = Instance.build(problem)
+    chains = _chains(problem)
+    best = max((c.finish for c in chains.values()), default=0.0)
+    total_work = sum(c.work for c in chains.values())
+    earliest = min((c.start for c in chains.values()), default=math.inf)
+    if math.isfinite(earliest) and inst.concurrency > 0:
+        best = max(best, earliest + total_work / inst.concurrency)
+    return best
+
+
+def earliest_completions_s(problem: PlanningProblem) -> dict[str, float]:
+    """Per assembly, a time it cannot be done before (the chain part of `chain_bound_s`):
+    what the weighted-tardiness bound (`objective.tardiness_lower_bound_s`) reads."""
+    return {a: c.finish for a, c in _chains(problem).items()}
+
+
+@dataclass
+class _Chain:
+    """An assembly's chain figures: earliest start of its open work (inf when all of it is
+    done), its open work, and the time it cannot be done before."""
+
+    start: float
+    work: float
+    finish: float
+
+
+def _chains(problem: PlanningProblem) -> dict[str, _Chain]:
     frozen = problem.frozen
     now = problem.state.now_s
     first_ready: dict[str, float] = {}
@@ -334,16 +387,13 @@ def chain_bound_s(problem: PlanningProblem) -> float:
     }
     for t, r in standing.items():
         first_ready[t] = min(first_ready.get(t, math.inf), r)
-    best = 0.0
-    total_work = 0.0
-    earliest = math.inf
+    out: dict[str, _Chain] = {}
     for a in problem.assemblies:
         open_ops = [o for o in a.operations if o not in frozen]
         done_end = max((frozen[o].end_s for o in a.operations if o in frozen), default=0.0)
         work = sum(problem.operation_by_id[o].min_time_s for o in open_ops)
-        total_work += work
         if not open_ops:
-            best = max(best, done_end)
+            out[a.id] = _Chain(math.inf, work, done_end)
             continue
         firsts = [o for o in open_ops if all(q in frozen for q in a.predecessors[o])]
         start = min(
@@ -357,8 +407,5 @@ def chain_bound_s(problem: PlanningProblem) -> float:
             )
             for o in firsts
         )
-        earliest = min(earliest, start)
-        best = max(best, start + work)
-    if math.isfinite(earliest) and inst.concurrency > 0:
-        best = max(best, earliest + total_work / inst.concurrency)
-    return best
+        out[a.id] = _Chain(start, work, start + work)
+    return out

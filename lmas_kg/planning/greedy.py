@@ -22,6 +22,7 @@ from typing import Any
 from lmas_kg.knowledge.case import Cell
 from lmas_kg.planning.geometry import as_cell
 from lmas_kg.planning.instance import Instance, Solution, Station
+from lmas_kg.planning.objective import MAKESPAN, solution_key, urgency_by_assembly
 from lmas_kg.planning.problem import Operation, StationKind, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 
@@ -50,15 +51,35 @@ def _pick_candidate(
     remaining: dict[str, int],
     noise: float,
     rng: random.Random | None,
+    urgency: dict[str, int] | None = None,
 ) -> tuple[Option, Operation]:
     """Giffler-Thompson choice: among the candidates that can start before the earliest
     completion (plus `window`), the one whose assembly has the most work left (randomised by
-    `noise` when an `rng` is given)."""
+    `noise` when an `rng` is given); with `urgency` (weighted tardiness), the most urgent
+    assembly first, then the most work left."""
     t_star = min(b[0][0] for b, _ in cands) + window
     conflict = [(b, op) for b, op in cands if b[0][1] < t_star] or cands
+    if urgency is not None:
+        return _most_urgent(conflict, remaining, urgency, noise, rng)
     if noise and rng is not None:
         return max(conflict, key=lambda x: remaining[x[1].assembly] * (1 + noise * rng.random()))
     return max(conflict, key=lambda x: (remaining[x[1].assembly], -x[0][0][1]))
+
+
+def _most_urgent(
+    conflict: list[tuple[Option, Operation]],
+    remaining: dict[str, int],
+    urgency: dict[str, int],
+    noise: float,
+    rng: random.Random | None,
+) -> tuple[Option, Operation]:
+    def key(x: tuple[Option, Operation]) -> tuple[float, int, int]:
+        u = float(urgency[x[1].assembly])
+        if noise and rng is not None:
+            u *= 1 + noise * rng.random()
+        return (u, remaining[x[1].assembly], -x[0][0][1])
+
+    return max(conflict, key=key)
 
 
 def _add_kept_stations(
@@ -299,8 +320,10 @@ def greedy(
     noise: float = 0.0,
     window: int = 0,
     penalty: float = 0.0,
+    urgency: dict[str, int] | None = None,
 ) -> Solution | None:
-    """Giffler-Thompson list scheduling with most-work-remaining priority.
+    """Giffler-Thompson list scheduling with most-work-remaining priority (`urgency`
+    first when given, see `_pick_candidate`).
 
     Forms a station when no standing one of a capable type is better, taking units from
     the free pool or dissolving the standing stations that free them earliest. The result
@@ -402,7 +425,7 @@ def greedy(
                 cands.append((best, op))
         if not cands:
             return None
-        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng, urgency)
         i = _station_for(best[1], stations, inst, cell_free, unit_holder, unit_avail)
         g = stations[i]
         # recompute the timing with the committed station (transporter may be the same)
@@ -425,6 +448,7 @@ def greedy_exact(
     cells: list[Cell] | None = None,
     window: int = 0,
     penalty: float = 0.0,
+    urgency: dict[str, int] | None = None,
 ) -> Solution | None:
     """The list scheduler of `greedy` with exact travel instead of the allowances.
 
@@ -540,7 +564,7 @@ def greedy_exact(
                 cands.append((best, op))
         if not cands:
             return None
-        (best, op) = _pick_candidate(cands, window, remaining, noise, rng)
+        (best, op) = _pick_candidate(cands, window, remaining, noise, rng, urgency)
         choice = best[1]
         i = _station_for(choice, stations, inst, cell_free, unit_holder, unit_avail)
         g = stations[i]
@@ -598,21 +622,26 @@ def grasp(
     p_min = [min(v.values()) for v in inst.p.values() if v]
     avg = sum(p_min) / max(1, len(p_min))
     best_allow, best_exact = hint, None
+    # weighted tardiness: every other run ranks by urgency (objective.urgency_by_assembly)
+    tardy = inst.problem.objective != MAKESPAN
+    urgency = urgency_by_assembly(inst.problem) if tardy else None
+    key = functools.partial(solution_key, inst)
     runs = 0
     while time.monotonic() < deadline:
         runs += 1
         noise = rng.choice((0.1, 0.3, 0.6))
         window = int(rng.choice((0.0, 0.0, 0.5, 1.0, 2.0)) * avg)
         penalty = rng.choice((0.0, 0.0, 0.5, 1.0))
+        rule = urgency if runs % 2 == 0 else None
         if runs % 3 == 0:
-            s = greedy_exact(inst, rng, noise, window=window, penalty=penalty)
-            if s is not None and (best_exact is None or s.makespan < best_exact.makespan):
+            s = greedy_exact(inst, rng, noise, window=window, penalty=penalty, urgency=rule)
+            if s is not None and (best_exact is None or key(s) < key(best_exact)):
                 best_exact = s
                 if tracker is not None:
                     tracker.solution(seconds(s.makespan))
         else:
-            s = greedy(inst, rng, noise, window, penalty)
-            if s is not None and s.makespan < best_allow.makespan:
+            s = greedy(inst, rng, noise, window, penalty, urgency=rule)
+            if s is not None and key(s) < key(best_allow):
                 best_allow = s
                 if tracker is not None:
                     tracker.solution(seconds(s.makespan))

@@ -78,8 +78,10 @@ def _schedule_triples(schedule: Schedule) -> Iterator[ox.Triple]:
     ):
         if figure is not None:
             yield ox.Triple(sched, _h(prop), _double(figure))
-    if schedule.extra:
-        yield ox.Triple(sched, _f("extraFields"), ox.Literal(json.dumps(schedule.extra)))
+    # the objective's figures and the per-order outcomes ride with the extra fields
+    extra = schedule.objective_json() | schedule.extra
+    if extra:
+        yield ox.Triple(sched, _f("extraFields"), ox.Literal(json.dumps(extra)))
     yield from _station_triples(sched, schedule.stations)
     yield from _operation_triples(sched, schedule.operations)
     yield from _transport_triples(sched, schedule.transports)
@@ -188,7 +190,7 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
         return None
     h = header[0]
     extra = value(h.get("extra"))
-    return Schedule(
+    schedule = Schedule(
         case=bound(h, "case"),
         status=bound(h, "status"),
         objective=bound(h, "objective"),
@@ -238,6 +240,7 @@ def read_schedule(store: KnowledgeStore) -> Schedule | None:
         ],
         extra=json.loads(extra) if extra else {},
     )
+    return schedule.with_objective_json(schedule.extra)
 
 
 def _station(row: Row) -> PlannedStation:

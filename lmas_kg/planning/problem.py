@@ -406,10 +406,15 @@ class PlanningProblem:
     order_windows: dict[str, tuple[float, float | None]]  # order -> (earliest, latest)
     state: PlanningState = field(default_factory=PlanningState)
     unit_types_all: dict[str, str] = field(default_factory=dict)  # every unit id -> type
+    order_priority: dict[str, int] = field(default_factory=dict)  # order -> priority, if given
+    objective: str = "makespan"  # makespan | weighted_tardiness (planning/objective.py)
 
     # ------------------------------------------------------------------ building
     @classmethod
-    def from_case(cls, case: Case, state: PlanningState | None = None) -> PlanningProblem:
+    def from_case(
+        cls, case: Case, state: PlanningState | None = None, *, objective: str | None = None
+    ) -> PlanningProblem:
+        """The problem of `case` (from `state`); `objective` overrides the case's."""
         state = state or PlanningState()
         now = state.now_s
         eq_types = {e.id: e for e in case.equipment_types}
@@ -482,6 +487,8 @@ class PlanningProblem:
             order_windows=windows,
             state=state,
             unit_types_all={u.id: u.equipment_type for u in case.equipment},
+            order_priority={o.id: o.priority for o in case.orders.orders if o.priority is not None},
+            objective=objective or case.orders.optimization.objective,
         )
 
     # ------------------------------------------------------------------ lookups

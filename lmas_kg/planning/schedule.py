@@ -58,6 +58,19 @@ class PlannedMove:
 
 
 @dataclass
+class OrderOutcome:
+    """What the plan means for one order: completion (latest end of its operations), its
+    due date, lateness = completion − due, tardiness = max(0, lateness), its priority."""
+
+    order: str
+    planned_completion_s: float
+    latest_finish_s: float | None
+    lateness_s: float | None
+    tardiness_s: float  # 0 without a due date
+    priority: int
+
+
+@dataclass
 class Schedule:
     case: str
     status: str  # optimal | feasible | infeasible | timeout
@@ -72,6 +85,31 @@ class Schedule:
     transports: list[PlannedTransport] = field(default_factory=list)
     equipment_moves: list[PlannedMove] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
+    # the objective's value and proven bound (seconds), and every order's outcome; None
+    # and empty in schedules written before they existed
+    objective_value: float | None = None
+    objective_bound: float | None = None
+    orders: list[OrderOutcome] = field(default_factory=list)
+
+    def objective_json(self) -> dict[str, Any]:
+        """The objective's figures and the per-order outcomes (absent in old schedules)."""
+        out: dict[str, Any] = {}
+        if self.objective_value is not None:
+            out["objective_value"] = self.objective_value
+        if self.objective_bound is not None:
+            out["objective_bound"] = self.objective_bound
+        if self.orders:
+            out["orders"] = [asdict(o) for o in self.orders]
+        return out
+
+    def with_objective_json(self, obj: dict[str, Any]) -> Schedule:
+        """Take the fields of `objective_json` out of `obj` (e.g. `extra`) into this one."""
+        self.objective_value = obj.pop("objective_value", self.objective_value)
+        self.objective_bound = obj.pop("objective_bound", self.objective_bound)
+        orders = obj.pop("orders", None)
+        if orders is not None:
+            self.orders = [OrderOutcome(**o) for o in orders]
+        return self
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -88,7 +126,7 @@ class Schedule:
             "transports": [_cells_to_lists(asdict(t)) for t in self.transports],
             "equipment_moves": [_cells_to_lists(asdict(m)) for m in self.equipment_moves],
         }
-        return out | self.extra
+        return out | self.objective_json() | self.extra
 
     @classmethod
     def from_json(cls, obj: dict[str, Any]) -> Schedule:
@@ -97,7 +135,7 @@ class Schedule:
             "solve_time_s", "solver", "stations", "operations", "transports",
             "equipment_moves",
         }  # fmt: skip
-        return cls(
+        sched = cls(
             case=obj.get("case", ""),
             status=obj.get("status", "feasible"),
             objective=obj.get("objective", "makespan"),
@@ -114,6 +152,7 @@ class Schedule:
             ],
             extra={k: v for k, v in obj.items() if k not in known},
         )
+        return sched.with_objective_json(sched.extra)
 
     def write(self, path: Path) -> None:
         path.write_text(json.dumps(self.to_json(), indent=1) + "\n", encoding="utf-8")

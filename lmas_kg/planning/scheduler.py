@@ -4,8 +4,14 @@
 that is known up front, computes the lower bounds, runs the CP-SAT search
 (`lmas_kg.planning.cpsat`) and answers with the schedule JSON of planning.md.
 
+Objective (`objective`, default the case's `optimization.objective`): `makespan` or
+`weighted_tardiness` (planning/objective.py). `lower_bound_s` and `gap` always concern the
+makespan; `objective_value` and `objective_bound` the objective (under `makespan` the
+makespan and `lower_bound_s`).
+
 Status:
-- `optimal`: the makespan equals the proven lower bound;
+- `optimal`: the makespan equals the proven lower bound (under `weighted_tardiness`: the
+  weighted tardiness equals its bound too);
 - `feasible`: a valid schedule, not proven optimal (the gap says how far it may be);
 - `timeout`: the time limit passed before any schedule was found;
 - `infeasible`: no schedule can exist; `reasons` (an extra field) says why.
@@ -18,6 +24,7 @@ import time
 
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning import bounds, cpsat
+from lmas_kg.planning import objective as goal
 from lmas_kg.planning.problem import PlanningProblem, PlanningState, seconds
 from lmas_kg.planning.progress import ProgressCallback, ProgressTracker
 from lmas_kg.planning.schedule import Schedule
@@ -53,17 +60,22 @@ def plan(
     state: PlanningState | None = None,
     progress: ProgressCallback | None = None,
     seed: int = 0,
+    objective: str | None = None,
 ) -> Schedule:
-    """Plan `case` (from `state`, default from scratch) within `time_limit_s` seconds."""
+    """Plan `case` (from `state`, default from scratch) within `time_limit_s` seconds, for
+    `objective` (default: the case's `optimization.objective`)."""
     t0 = time.monotonic()
     tracker = ProgressTracker(progress)
     solver = {"name": SOLVER_NAME, "version": cpsat.solver_version()}
-    problem = PlanningProblem.from_case(case, state)
+    problem = PlanningProblem.from_case(case, state, objective=objective)
+    if problem.objective not in goal.OBJECTIVES:
+        raise ValueError(f"unknown objective {problem.objective!r}: one of {goal.OBJECTIVES}")
     reasons = problem.infeasibility_reasons()
     if reasons:
         return Schedule(
             case=case.name,
             status="infeasible",
+            objective=problem.objective,
             makespan_s=None,
             lower_bound_s=None,
             gap=None,
@@ -104,6 +116,7 @@ def plan(
         return Schedule(
             case=case.name,
             status=status,
+            objective=problem.objective,
             makespan_s=None,
             lower_bound_s=round(lb, 3),
             gap=None,
@@ -116,7 +129,8 @@ def plan(
     assert makespan is not None, "a search result's schedule holds every operation"
     lb = min(lb, makespan)  # a bound above a valid schedule would be a bug in a bound
     gap = 0.0 if makespan <= 0 else max(0.0, (makespan - lb) / makespan)
-    sched.status = "optimal" if gap <= 1e-9 else "feasible"
+    proven = _report_objective(problem, sched, lb)
+    sched.status = "optimal" if gap <= 1e-9 and proven else "feasible"
     sched.lower_bound_s = round(lb, 3)
     sched.gap = round(gap, 6)
     sched.solve_time_s = elapsed
@@ -131,6 +145,26 @@ def plan(
     }
     tracker.bound(lb, "done")
     return sched
+
+
+def _report_objective(problem: PlanningProblem, sched: Schedule, makespan_lb_s: float) -> bool:
+    """Set the objective, its value and proven bound, and every order's outcome; say
+    whether the objective's part of optimality is proven (under `makespan` the gap says
+    it all).
+
+    Under `weighted_tardiness` the bound is `objective.tardiness_lower_bound_s` over the
+    chain bounds of the assemblies (`cpsat.earliest_completions_s`)."""
+    sched.objective = problem.objective
+    sched.orders = goal.order_outcomes(problem, sched)
+    if problem.objective == goal.MAKESPAN:
+        sched.objective_value = sched.makespan_s
+        sched.objective_bound = round(makespan_lb_s, 3)
+        return True
+    value = goal.schedule_key(problem, sched)[0]
+    bound = min(value, goal.tardiness_lower_bound_s(problem, cpsat.earliest_completions_s(problem)))
+    sched.objective_value = round(value, 3)
+    sched.objective_bound = round(bound, 3)
+    return value <= bound + 1e-6
 
 
 def _r(x: float | None) -> float | None:

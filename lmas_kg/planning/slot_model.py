@@ -5,9 +5,10 @@ assigned to slots with exact processing times, per-assembly circuits over the pr
 DAG (any topological order), exact transport times between the chosen cells, equipment
 types as cumulative resources over the slots' lifetimes widened by the travel allowance,
 transporters likewise, one station per cell at a time, order release times; objective
-makespan. With `exact=True` (small cases) units and transporters are routed explicitly
-instead of by allowances; with `exact_units` (exact-travel tightening, §5) each unit
-follows a given sequence of slots.
+makespan (or weighted tardiness, then makespan: `_add_objective`). With `exact=True`
+(small cases) units and transporters are routed explicitly instead of by allowances;
+with `exact_units` (exact-travel tightening, §5) each unit follows a given sequence of
+slots.
 
 `PlanningModel` stays one class (and this module one piece, over 500 lines): its constraint
 groups (one method each, named as in docs/planning.md), the hint, and the extraction of a
@@ -25,6 +26,7 @@ from typing import NamedTuple
 from ortools.sat.python import cp_model
 
 from lmas_kg.knowledge.case import Cell
+from lmas_kg.planning import objective
 from lmas_kg.planning.cp_solve import run_cp_sat
 from lmas_kg.planning.instance import Instance, Solution, Station
 from lmas_kg.planning.problem import Assembly, Operation, Unit, seconds, ticks
@@ -108,6 +110,8 @@ class PlanningModel:
         self._transport_intervals: list[cp_model.IntervalVar] = []
         self._transport_demands: list[int] = []
         self._hinted: set[int] = set()
+        # weighted tardiness: per order its tardiness variable and due tick
+        self.tardiness: dict[str, tuple[cp_model.IntVar, int]] = {}
         self._build()
 
     # ..................................................................... build
@@ -600,13 +604,35 @@ class PlanningModel:
 
     # ............................................................ objective
     def _add_objective(self) -> None:
-        """Objective: minimise the makespan `≥ E_i`, within the horizon."""
+        """Objective: minimise the makespan `≥ E_i`, within the horizon; under
+        `weighted_tardiness`, `W · Σ_o w_o T_o + makespan` with `T_o ≥ E_i − d_o` for
+        every operation i of order o, `T_o ≥ 0`, and `W = H + 1` > any makespan of the
+        model: lexicographic (tardiness first, then makespan)."""
         inst, prob, m = self.inst, self.inst.problem, self.m
         lb = max([inst.now] + [ticks(f.end_s) for f in prob.frozen.values()])
         self.makespan = m.new_int_var(lb, self.H, "makespan")
         for o in prob.operations:
             m.add(self.makespan >= self.end[o.id])
-        m.minimize(self.makespan)
+        if prob.objective == objective.MAKESPAN:
+            m.minimize(self.makespan)
+            return
+        m.minimize((self.H + 1) * self._weighted_tardiness() + self.makespan)
+
+    def _weighted_tardiness(self) -> cp_model.LinearExpr:
+        """Σ_o w_o T_o in ticks over the orders with a due date and a positive weight."""
+        prob, m = self.inst.problem, self.m
+        terms: list[cp_model.LinearExpr] = []
+        for order in prob.order_windows:
+            due, w = objective.due_s(prob, order), objective.weight(prob, order)
+            ends = [self.end[o.id] for o in prob.operations if o.order == order]
+            if due is None or w == 0 or not ends:
+                continue
+            late = m.new_int_var(0, self.H, f"tardiness_{order}")
+            self.tardiness[order] = (late, ticks(due, up=False))
+            for end in ends:
+                m.add(late >= end - ticks(due, up=False))
+            terms.append(w * late)
+        return cp_model.LinearExpr.sum(terms)
 
     # ............................................................ travel terms
     def _travel_table(self, speed_m_s: float) -> list[int]:
@@ -694,6 +720,13 @@ class PlanningModel:
                     if mv:
                         self._hint(self.tstart[y], sol.transport_start[y])
         self._hint(self.makespan, sol.makespan)
+        for order, (late, due) in self.tardiness.items():
+            ends = [
+                sol.op_start[o.id] + sol.op_p(inst, o.id)
+                for o in prob.operations
+                if o.order == order and o.id in sol.op_start
+            ]
+            self._hint(late, max(0, max(ends, default=0) - due))
 
     def _hint(self, var: cp_model.IntVar, value: int) -> None:
         """Hint a variable once; constants (fixed domains) are left alone."""
@@ -718,11 +751,16 @@ class PlanningModel:
     ) -> CpResult:
         """Solve; `stall_s` stops the search when no better solution came for that long."""
         run = run_cp_sat(self.m, time_limit_s, threads, tracker, log=log, seed=seed,
-                         stall_s=stall_s)  # fmt: skip
+                         stall_s=stall_s, reported=self._reported())  # fmt: skip
         if not run.has_solution:
             return CpResult(None, run.status, 0, run.wall_s)
         bound = math.ceil(run.solver.best_objective_bound)
         return CpResult(self.extract(run.solver), run.status, bound, run.wall_s)
+
+    def _reported(self) -> cp_model.IntVar | None:
+        """What progress reports show: the objective itself (None) when it is the makespan,
+        else the makespan variable (a weighted sum is no time)."""
+        return self.makespan if self.tardiness else None
 
     def extract(self, solver: cp_model.CpSolver) -> Solution:
         """The plan in ticks that the solver's solution describes."""

@@ -16,5 +16,10 @@ class ServiceConfig:
     plan_time_limit_s: float = 30.0  # the most a planning job may take (the case may ask less)
     plan_threads: int = 2
     default_speed: float = 60.0  # simulated seconds per wall second for a paced start
+    # orders arriving during a run: planned "replan" or "append" (live_replan.py; an
+    # order's optimization.live chooses otherwise), a run stepped as fast as possible
+    # charged live_charge_factor x the planning wall time
+    live_mode: str = "replan"
+    live_charge_factor: float = 1.0
     examples_dir: Path = EXAMPLES_DIR
     sparql: EndpointConfig = field(default_factory=EndpointConfig)

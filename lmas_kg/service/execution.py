@@ -1,11 +1,11 @@
 """The execution under operator control (R35, R41; UC2): start, pause, reset, the simulated
-time, the order holons' commands, injected failures, the run record, and the recovery of an
+time, the holons' operator commands, injected failures, the run record, and the recovery of an
 execution a previous process left."""
 
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import unquote
 
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -16,8 +16,10 @@ from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.records import load_simulation_state, save_simulation_state
 from lmas_kg.service.views import Views
 
+if TYPE_CHECKING:
+    from lmas_kg.holons.context import HolonSystem
+
 log = logging.getLogger(__name__)
-_HOLON_COMMANDS = ("pause", "unpause", "replan")
 
 
 class ExecutionControl:
@@ -81,32 +83,63 @@ class ExecutionControl:
             record["simulation"] = sim.status(at_event=True)
             return record
 
-    # -- the order holons' services (R35; thesis figure 45) ------------------------------
+    # -- the holons' operator services (R35, R37; thesis figures 36 and 45) -----------------
 
     def holon_command(self, holon_id: str, command: str) -> dict[str, Any]:
-        """pause, unpause or replan an order holon."""
+        """Operator service `command` on holon `holon_id`: order holons pause, unpause,
+        replan, update_schedule; station holons pause, unpause, resetup, replan,
+        update_schedule; equipment holons abort. Each is accepted only in a state that
+        allows it (`hms.holon_allows`); otherwise a `Conflict` naming the state and the
+        services allowed now, nothing changed."""
         from lmas_kg.holons import hms
-        from lmas_kg.holons.transitions import IllegalTransition
 
-        if command not in _HOLON_COMMANDS:
-            raise NotFound("command", f"There is no holon command {command!r}.")
-        action = {"pause": hms.pause, "unpause": hms.unpause, "replan": hms.replan}[command]
         with self._simulation.exclusive() as ex:
             view = self._views.find_holon(holon_id)
-            if view["kind"] != "OrderHolon" or not view["controls"]:
+            kind = hms.KIND_OF_CLASS.get(view["kind"]) if view["controls"] else None
+            services = hms.COMMANDS.get(kind or "", {})
+            if command not in services:
+                have = ", ".join(services) or "none"
                 raise Conflict(
                     "holon-command",
-                    f"{holon_id} is a {view['kind']}: pause, unpause and replan are services "
-                    "of order holons.",
+                    f"{holon_id} is a {view['kind']}: it has no service {command!r} "
+                    f"(its services: {have}).",
+                    fields={"allowed": list(services)},
                 )
             if ex is None or not ex.configured:
                 raise Conflict("simulation-not-started", "Start the simulation first.")
-            order_id = unquote(view["controls"].rsplit("/", 1)[-1])
-            try:
-                action(ex.system, order_id)
-            except (IllegalTransition, KeyError) as exc:
-                raise Conflict("illegal-transition", str(exc)) from None
+            assert kind is not None
+            allowed = hms.holon_allows(ex.system, kind, view["holon"], view["state"])
+            if command not in allowed:
+                refused = hms.CommandRefused(holon_id, view["state"], allowed)
+                raise Conflict(
+                    "illegal-transition",
+                    str(refused),
+                    fields={"state": view["state"], "allowed": allowed},
+                )
+            thing = unquote(view["controls"].rsplit("/", 1)[-1])
+            if kind == "equipment":
+                self._abort(thing)
+            else:
+                self._carry_out(ex.system, kind, command, thing)
             return self._views.find_holon(holon_id)
+
+    @staticmethod
+    def _carry_out(system: HolonSystem, kind: str, command: str, thing: str) -> None:
+        from lmas_kg.holons import hms
+        from lmas_kg.holons.transitions import IllegalTransition
+
+        try:
+            hms.ACTIONS[kind][command](system, thing)
+        except (IllegalTransition, KeyError) as exc:
+            raise Conflict("illegal-transition", str(exc)) from None
+
+    def _abort(self, unit: str) -> None:
+        """abort(): the unit's activity is stopped. The equipment state model's only way
+        out of IN_MOTION, SETUP and IN_PROCESS that is not the activity's end is FAILURE, so
+        the abort is a failure of the unit now, handed to the disruption layer with the
+        default strategy (AUTO); an operation running in its station finishes first
+        (SA21), as for any failure."""
+        self._simulation.inject(unit, None, "AUTO")
 
     # -- disruptions (UC2: failure injection, the switch mechanism holon) ----------------
 

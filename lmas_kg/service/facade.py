@@ -40,6 +40,7 @@ from lmas_kg.service.floor_view import FloorView
 from lmas_kg.service.jobs import Job, JobRegistry
 from lmas_kg.service.live_cache import LiveCache
 from lmas_kg.service.live_feed import LiveFeed
+from lmas_kg.service.live_replan import LiveReplanner
 from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.orders import Orders
 from lmas_kg.service.planning_history import history_in_force, history_view
@@ -66,7 +67,8 @@ class Service:
         jobs = JobRegistry(store)
         self._knowledge = SystemKnowledge(store, self.config, self.simulation, changes)
         self._plans = Plans(store, self.simulation, self._knowledge, changes)
-        self._planner = PlanningQueue(store, self.config, jobs, self._knowledge, self._plans)
+        live = LiveReplanner(self.simulation, charge_factor=self.config.live_charge_factor)
+        self._planner = PlanningQueue(store, self.config, jobs, self._knowledge, self._plans, live)
         self._orders = Orders(store, jobs, self._planner, self._knowledge, changes)
         self._views = Views(store, self.simulation, jobs, self._knowledge)
         self._live = LiveCache(store, self.simulation)  # the views many viewers poll
@@ -81,9 +83,10 @@ class Service:
         return cls(KnowledgeStore(path), config)
 
     def start(self) -> None:
-        """Start the planning worker (and resume what a previous process left running)."""
-        self._planner.start()
+        """Resume what a previous process left running, then start the planning worker (a
+        job the previous process left is then planned live into the resumed execution)."""
         self._execution.resume()
+        self._planner.start()
 
     def close(self) -> None:
         self.simulation.close()
@@ -197,8 +200,16 @@ class Service:
     # -- the execution (R35, R41; UC2) ---------------------------------------------------
 
     def holon_command(self, holon_id: str, command: str) -> dict[str, Any]:
-        """pause, unpause or replan an order holon (R35; thesis figure 45)."""
+        """An operator command on a holon (R35, R37; thesis figures 36 and 45): see
+        `ExecutionControl.holon_command`."""
         return self._execution.holon_command(holon_id, command)
+
+    def holon_command_table(self) -> dict[str, dict[str, list[str]]]:
+        """Holon class -> state -> the operator commands that state allows (the guard's
+        table, `hms.command_table`), for the operator page's rows."""
+        from lmas_kg.holons import hms
+
+        return hms.command_table(self.store)
 
     def simulation_status(self) -> dict[str, Any]:
         return self._execution.status()

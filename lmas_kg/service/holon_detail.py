@@ -4,7 +4,7 @@ force, and the commands its current state allows."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote, unquote
 
 import pyoxigraph as ox
@@ -14,20 +14,23 @@ from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.queries import render
 
+if TYPE_CHECKING:
+    from lmas_kg.holons.context import HolonSystem
+
 Activity = dict[str, Any]
 
 
 def holon_detail(
-    store: KnowledgeStore, view: dict[str, Any], *, configured: bool
+    store: KnowledgeStore, view: dict[str, Any], system: HolonSystem | None
 ) -> dict[str, Any]:
     """`history`, `schedule` and `commands` of the holon `view` (a snapshot entry);
-    `configured`: whether the execution's holons can take commands now."""
+    `system`: the execution's holons when they can take commands now."""
     from lmas_kg.planning.plan_graph import read_schedule
 
     return {
         "history": holon_history(store, view["holon"]),
         "schedule": holon_schedule(view, read_schedule(store)),
-        "commands": holon_commands(store, view) if configured else [],
+        "commands": [] if system is None else holon_commands(system, view),
     }
 
 
@@ -49,18 +52,18 @@ def holon_history(store: KnowledgeStore, holon: str) -> list[dict[str, Any]]:
     ]
 
 
-def holon_commands(store: KnowledgeStore, view: dict[str, Any]) -> list[dict[str, str]]:
-    """The commands the holon's current state allows, each with the request that gives it;
-    decided by the same guard the command meets (`hms.allowed_commands`). Only order holons
-    have commands."""
+def holon_commands(system: HolonSystem, view: dict[str, Any]) -> list[dict[str, str]]:
+    """The commands the holon accepts now, each with the request that gives it; decided by
+    the same guard the command meets (`hms.holon_allows`)."""
     from lmas_kg.holons import hms
 
-    if view["kind"] != "OrderHolon" or not view["controls"]:
+    kind = hms.KIND_OF_CLASS.get(view["kind"])
+    if kind is None or not view["controls"]:
         return []
     path = f"/holons/{quote(view['id'], safe='')}"
     return [
         {"name": name, "method": "POST", "path": f"{path}/{name}"}
-        for name in hms.allowed_commands(store, view["state"])
+        for name in hms.holon_allows(system, kind, view["holon"], view["state"])
     ]
 
 

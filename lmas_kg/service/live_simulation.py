@@ -226,7 +226,18 @@ class Simulation:
         if smh is None:
             assert self.plan is not None  # _ensure reads the plan with the execution
             smh = SwitchMechanism(ex, self.plan, [], replay=replay, **self.disruption_options)
+            _name_as_stored(smh)
         return smh
+
+    def plan_replaced(self, plan: Schedule) -> None:
+        """A live re-plan put `plan` in force inside the execution (hold `lock`): a switch
+        mechanism created later, a reset and a restart start from it (unless a failure's
+        decision came first: its replay starts from the plan before it)."""
+        ex = self.execution
+        smh = None if ex is None else ex.disruptions
+        if smh is None or not smh.run.decisions:
+            self.plan = plan
+        self._changed()
 
     def inject(self, unit: str, at: float | str | None, strategy: str) -> dict[str, Any]:
         """Arm a failure of equipment unit `unit` (validated first; nothing is armed when a
@@ -488,6 +499,20 @@ class Simulation:
         if self.injections:
             state["disruptions"] = self._persisted_disruptions()
         self._on_change(state)
+
+
+def _name_as_stored(smh: SwitchMechanism) -> None:
+    """A switch mechanism created after a live re-plan: its run knows the plan in force's
+    activities by the IRIs that re-plan gave them (`plan_store.match_iris`)."""
+    from lmas_kg.disruption.plan_store import revision_of, stored_iris
+
+    run = smh.run
+    moves, transports = stored_iris(smh.ex.store)
+    if (moves, transports) == (run.move_iris, run.transport_iris):
+        return
+    if len(moves) == len(run.move_iris) and len(transports) == len(run.transport_iris):
+        run.move_iris, run.transport_iris = moves, transports
+        run.revision = revision_of(moves, transports)
 
 
 def _failure_time(at: object) -> tuple[float | None, str | None, tuple[str, str, str] | None]:

@@ -14,6 +14,7 @@ from lmas_kg.knowledge import loading
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.service.errors import Conflict, NotFound
 from lmas_kg.service.jobs import Job, JobRegistry, job_update, timestamp
+from lmas_kg.service.live_replan import check_live_mode
 from lmas_kg.service.planning_queue import PlanningQueue
 from lmas_kg.service.queries import render
 from lmas_kg.service.records import job_records
@@ -39,6 +40,7 @@ class Orders:
         """Validate and store the orders of a customer_order.json content and queue a
         planning job for them; (job, replayed). With an idempotency key, a repeated request
         returns the first one's job and stores nothing again."""
+        check_live_mode(content)
         fingerprint = hashlib.sha256(
             json.dumps(content, sort_keys=True, ensure_ascii=False).encode()
         ).hexdigest()

@@ -1,6 +1,8 @@
 """The planning job queue (R29, R33): one worker thread plans the queued jobs through the
 scheduler holon's entry point (`planning.scheduler.plan`), with live progress, and puts the
-plan in force."""
+plan in force. While an execution runs, the jobs are planned live from its state and the
+plan put in force inside it (`live_replan.py`); otherwise from scratch, and the execution of
+the old plan goes."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.progress import Progress
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.jobs import Job, JobRegistry, timestamp
+from lmas_kg.service.live_replan import LiveOutcome, LiveReplanner, live_mode
 from lmas_kg.service.planning_history import PlanningRecord
 from lmas_kg.service.plans import Plans
 from lmas_kg.service.system_knowledge import SystemKnowledge
@@ -30,12 +33,14 @@ class PlanningQueue:
         jobs: JobRegistry,
         knowledge: SystemKnowledge,
         plans: Plans,
+        live: LiveReplanner | None = None,
     ) -> None:
         self._store = store
         self._config = config
         self._jobs = jobs
         self._knowledge = knowledge
         self._plans = plans
+        self._live = live
         self._queue: queue.Queue[str | None] = queue.Queue()  # job ids; None: stop
         self._worker: threading.Thread | None = None
 
@@ -116,9 +121,22 @@ class PlanningQueue:
                 if history is not None:
                     job.history = history
 
-        schedule = plan(case, time_limit_s=limit, threads=self._config.plan_threads,
-                        progress=progress)  # fmt: skip
-        result = {
+        live: LiveOutcome | None = None
+        if self._live is not None:
+            live = self._live.plan(
+                case,
+                mode=live_mode(case.orders.optimization.extra, self._config.live_mode),
+                time_limit_s=limit,
+                threads=self._config.plan_threads,
+                progress=progress,
+                still_current=lambda: generation == self._knowledge.generation,
+            )
+        if live is not None:
+            schedule = live.raw
+        else:
+            schedule = plan(case, time_limit_s=limit, threads=self._config.plan_threads,
+                            progress=progress)  # fmt: skip
+        result: dict[str, Any] = {
             "status": schedule.status,
             "makespan_s": schedule.makespan_s,
             "lower_bound_s": schedule.lower_bound_s,
@@ -126,6 +144,10 @@ class PlanningQueue:
             "solve_time_s": schedule.solve_time_s,
             "reasons": schedule.extra.get("reasons"),
         }
+        if live is not None:  # planned into the running execution, already in force
+            result |= {"live": live.to_json(), "churn": live.churn}
+            if live.plan is not None:
+                result["makespan_s"] = live.plan.makespan_s
         record.finish(schedule)
         history = record.to_json()
         finished = timestamp()
@@ -133,6 +155,9 @@ class PlanningQueue:
         if generation != self._knowledge.generation:
             status, error = "superseded", None
             note = "a new case was loaded while planning; the plan was not stored"
+        elif live is not None:
+            status, error = ("done", None) if live.plan is not None else (
+                "failed", f"no schedule: {schedule.status}")  # fmt: skip
         elif schedule.operations:
             self._plans.put_in_force(schedule)  # R44: the plan in force for all holons
             status, error = "done", None

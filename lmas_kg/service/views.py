@@ -62,8 +62,8 @@ class Views:
         with self._simulation.exclusive() as ex:
             view = self.find_holon(holon_id)
             view["events"] = self.latest_events(limit=20, holon=view["holon"])
-            configured = ex is not None and ex.configured
-            view.update(holon_detail(self._store, view, configured=configured))
+            system = ex.system if ex is not None and ex.configured else None
+            view.update(holon_detail(self._store, view, system))
         return view
 
     def find_holon(self, holon_id: str) -> dict[str, Any]:

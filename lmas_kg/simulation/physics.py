@@ -54,6 +54,8 @@ class StationRecord:
     setup_start: float | None = None
     ready: float | None = None
     dissolve: float | None = None
+    # the operator's resetups after the formation: (start, ready again; None while setting up)
+    resetups: list[Span] = field(default_factory=list)
 
 
 class World:
@@ -146,13 +148,29 @@ class World:
         self.stations[station].ready = self.clock.now
         self.publish(SetupDone(station))
 
+    def resetup(self, station: str) -> None:
+        """The station sets up again (the operator's resetup): its setup time again. The
+        formation's setup start and ready time stay; the resetup is recorded apart."""
+        st = self.local.stations[station]
+        rec = self.stations.setdefault(station, StationRecord())
+        rec.resetups.append((self.clock.now, None))
+        self.setting_up.add(station)
+        end = self._end("setup", st.id, st.setup_start, st.ready)
+        self.clock.at(end, self._resetup_done, station)
+
+    def _resetup_done(self, station: str) -> None:
+        self.setting_up.discard(station)
+        rec = self.stations[station]
+        rec.resetups[-1] = (rec.resetups[-1][0], self.clock.now)
+        self.publish(SetupDone(station))
+
     def stop_setup(self, station: str) -> bool:
         """Stop the setup running at `station` (one of its units failed); False if none
         runs there."""
         if station not in self.setting_up:
             return False
-        done = self._setup_done
-        self.clock.cancel_where(lambda t: t.fn == done and t.args == (station,))
+        done = (self._setup_done, self._resetup_done)
+        self.clock.cancel_where(lambda t: t.fn in done and t.args == (station,))
         self.setting_up.discard(station)
         return True
 

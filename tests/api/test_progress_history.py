@@ -14,7 +14,7 @@ import pytest
 from support.server import Server, case_files, start_server, wait_job
 
 DUE = {"ORDER_1": 10000.0, "ORDER_2": 100.0}  # ORDER_2 cannot be on time
-COMMANDS = ("pause", "unpause", "replan")
+COMMANDS = ("pause", "unpause", "replan", "update_schedule")  # an order holon's
 
 
 @dataclass
@@ -166,7 +166,8 @@ def test_holon_detail_history_schedule_and_commands(run: Run):
 
         st = schedule["stations"][0]
         station = c.get(f"/holons/SH-{st['id']}").json()
-        assert station["commands"] == []
+        by_state = c.get("/holons/commands").json()["StationHolon"]
+        assert commands(c, f"SH-{st['id']}") == by_state.get(station["state"], [])
         assert station["schedule"][0] == {
             "kind": "setup", "id": None, "station": st["id"],
             "start_s": st["setup_start_s"], "end_s": st["ready_s"],
@@ -187,7 +188,7 @@ def test_holon_detail_history_schedule_and_commands(run: Run):
         }
         transports = [t for t in schedule["transports"] if t["assembly"] == "AH-0"]
         assert len([a for a in sub["schedule"] if a["kind"] == "transport"]) == len(transports)
-        assert problem_rule(c.post(f"/holons/SH-{st['id']}/pause"), 409) == "holon-command"
+        assert problem_rule(c.post(f"/holons/SH-{st['id']}/abort"), 409) == "holon-command"
         assert problem_rule(c.get("/holons/NOPE"), 404) == "holon"
 
         # each listed command is accepted, each other one refused: in every state met
@@ -196,7 +197,8 @@ def test_holon_detail_history_schedule_and_commands(run: Run):
         assert assert_unlisted_are_refused(c, "OH-ORDER_1") == ["unpause", "replan"]
         accept(c, "OH-ORDER_1", "unpause", "IN_PROCESS")
         accept(c, "OH-ORDER_1", "replan", "IN_REPLAN")
-        assert assert_unlisted_are_refused(c, "OH-ORDER_1") == []
+        assert assert_unlisted_are_refused(c, "OH-ORDER_1") == ["update_schedule"]
+        accept(c, "OH-ORDER_1", "update_schedule", "PLANNED")
         c.post("/simulation/reset")
         c.put("/simulation/time", json={"time_s": run.seen["mid"]})
         accept(c, "OH-ORDER_1", "pause", "PAUSED")

@@ -107,8 +107,8 @@ def test_paced_simulation_holon_commands_set_time_and_reset(planned_server: Serv
         assert paused.status_code == 200, paused.text
         assert paused.json()["state"] == "PAUSED"
         assert c.post("/holons/OH-ORDER_1/unpause").json()["state"] == "IN_PROCESS"
-        station = c.post("/holons/SH-SH_1/pause")
-        assert_problem(station, 409)
+        station = assert_problem(c.post("/holons/SH-SH_1/resetup"), 409)  # not IN_REPLAN
+        assert "resetup" not in station["allowed"]
 
         status = c.post("/simulation/pause").json()
         assert status["state"] == "paused"

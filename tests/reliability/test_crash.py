@@ -300,3 +300,48 @@ def test_kill_minus_9_during_order_submissions(tmp_path):
             assert wait_job(c, last, 120)["status"] in ("done", "superseded")
     finally:
         srv.stop()
+
+
+def test_kill_minus_9_during_a_live_replan(tmp_path):
+    """An order posted while a paced run runs, the server killed while its live re-plan is
+    planning: the last committed plan is in force after the kill, the restarted service
+    resumes the run and plans the order into it; no order lost or planned twice."""
+    planned = (
+        "SELECT ?op WHERE { GRAPH <https://w3id.org/lmas-kg/graph/plan> "
+        "{ ?op flermo:assignedTo ?station } }"
+    )
+    srv = start_server(tmp_path, plan_time_limit_s=3)
+    try:
+        with srv.client() as c:
+            assert c.put("/knowledge", json=case_files()).status_code == 200
+            r = c.post("/orders", json=order("ORDER_1", 2, time_limit_s=2))
+            assert wait_job(c, r.json()["job"]["id"])["status"] == "done"
+            before = {o["id"] for o in c.get("/schedule").json()["operations"]}
+            assert c.post("/simulation/start", json={"speed": 10}).json()["state"] == "running"
+            wait_for(lambda: c.get("/simulation").json()["time_s"] > 40)
+            r = c.post("/orders", json=order("ORDER_2", 1, time_limit_s=3))
+            assert r.status_code == 202, r.text
+            job_id = r.json()["job"]["id"]
+            wait_for(lambda: c.get(f"/jobs/{job_id}").json()["status"] == "running", 10, 0.02)
+        srv.kill()
+
+        with opened_store(srv.store) as db:  # the plan committed last: without ORDER_2
+            assert not execution_violations(db)
+            ops = {row["op"].rsplit("/", 1)[-1] for row in db.select(planned)}
+        assert ops == before
+
+        srv = start_server(tmp_path, store=srv.store, plan_time_limit_s=3)
+        with srv.client() as c:
+            job = wait_job(c, job_id, 60)
+            assert job["status"] == "done", job
+            assert "live" in job["result"]  # planned into the resumed run, not from 0
+            assert c.get("/simulation").json()["time_s"] > 40
+            assert [o["id"] for o in c.get("/orders").json()] == ["ORDER_1", "ORDER_2"]
+            ops = [o["id"] for o in c.get("/schedule").json()["operations"]]
+            assert len(ops) == len(set(ops)) == len(before) + OPS_PER_ASSEMBLY
+            c.post("/simulation/start", json={"paced": False})
+            wait_for(lambda: c.get("/simulation").json()["state"] == "finished", 60)
+            assert c.get("/holons/OH-ORDER_2").json()["state"] == "DONE"
+            assert not execution_violations(_Endpoint(srv.url))
+    finally:
+        srv.stop()

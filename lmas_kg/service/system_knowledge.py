@@ -12,7 +12,7 @@ from lmas_kg.knowledge.case import FILES, Case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.service.config import ServiceConfig
-from lmas_kg.service.errors import NotFound
+from lmas_kg.service.errors import Conflict, NotFound
 from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.queries import render
 from lmas_kg.service.records import IDLE_SIMULATION, simulation_update
@@ -100,12 +100,27 @@ class SystemKnowledge:
         is rejected changes nothing, not even a running simulation."""
         with self._changes, self._simulation.held():  # held still while the input is checked
             with self._store.transaction() as unit:
-                case = load(unit)
+                case = load(unit)  # a rejected input is answered first, with its violations
+                self._refuse_during_a_run()  # raising here discards the unit of work
                 unit.update(render("end_plan_and_execution"))
                 unit.update(simulation_update(IDLE_SIMULATION))
             self.generation += 1
             self._simulation.reset()
         return knowledge_summary(case)
+
+    def _refuse_during_a_run(self) -> None:
+        """A new case would end the run of the plan in force: refused while one is under way
+        (running or paused, not finished); a reset or the run's end allows it again."""
+        sim = self._simulation
+        with sim.exclusive() as ex:
+            if ex is None or not ex.configured or ex.finished:
+                return
+            raise Conflict(
+                "run-in-progress",
+                f"A run of the plan in force is under way ({sim.state} at t = {ex.now:.1f} s): "
+                "a new case would end it. Reset the simulation first (POST /simulation/reset), "
+                "or let the run finish.",
+            )
 
 
 def knowledge_summary(case: Case) -> dict[str, Any]:

@@ -372,6 +372,8 @@ def test_mutating_calls_need_the_bearer_token(opened_server: Server):
         assert c.post("/simulation/reset").status_code == 200
         assert c.put("/simulation/time", json={"time_s": 10}).status_code == 200
         assert c.post("/jobs").status_code == 202
+        assert c.put("/knowledge", json=case_files()).status_code == 409  # a run is under way
+        assert c.post("/simulation/reset").status_code == 200
         assert c.put("/knowledge", json=case_files()).status_code == 200
 
 

@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from lmas_kg.knowledge.case import Case
+from lmas_kg.planning.geometry import as_cell, travel_s
 
 Json = dict[str, Any]
 Point = tuple[float, float]
@@ -218,11 +219,12 @@ class _Builder:
         by_unit: dict[str, list[Json]] = {u.id: [] for u in self.case.equipment}
         for move in self.unit_moves(stations):
             by_unit.setdefault(move.pop("unit"), []).append(move)
-        for move in self.transporter_moves():
+        trips = self.transporter_moves()
+        for move in trips:
             by_unit.setdefault(move["by"], []).append(move)
         self.halt_failed(by_unit)
         model["movers"] = [_mover(self.case, u, moves) for u, moves in by_unit.items()]
-        model["assemblies"] = self.assemblies(stations)
+        model["assemblies"] = self.assemblies(stations, trips)
 
     # -- durations -------------------------------------------------------------------
 
@@ -239,7 +241,7 @@ class _Builder:
         speed = self.speed.get(self.unit_type.get(unit, ""), 0.0)
         if speed <= 0:
             return 0.0
-        return self.case.shop_floor.distance_m((a[0], a[1]), (b[0], b[1])) / speed
+        return travel_s(as_cell(a), as_cell(b), speed, self.case.shop_floor.cell_size_m)
 
     # -- stations --------------------------------------------------------------------
 
@@ -384,62 +386,39 @@ class _Builder:
         return out
 
     def transporter_moves(self) -> list[Json]:
+        """Transports (carrying a sub-assembly) and empty trips, driven or under way."""
         out = []
-        for t in self.executed.get("transports", []):
-            out.append(
-                _move(
-                    "transport",
-                    t["from_cell"],
-                    t["to_cell"],
-                    float(t["start_s"]),
-                    float(t["end_s"]),
-                    carrying=t["assembly"],
-                    by=t["transporter"],
-                )
-            )
-        for t in self.under_way.get("transports", []):
-            start = float(t["start_s"])
-            key = (t["assembly"], t["transporter"], tuple(t["from_cell"]), tuple(t["to_cell"]))
-            trip = self.trip_s(t["transporter"], t["from_cell"], t["to_cell"])
-            end = self.ends(start, self.plan_transports.get(key), trip)
-            out.append(
-                _move(
-                    "transport",
-                    t["from_cell"],
-                    t["to_cell"],
-                    start,
-                    end,
-                    carrying=t["assembly"],
-                    by=t["transporter"],
-                    under_way=True,
-                )
-            )
-        for e in self.executed.get("empty_trips", []):
-            out.append(
-                _move(
-                    "empty",
-                    e["from_cell"],
-                    e["to_cell"],
-                    float(e["start_s"]),
-                    float(e["end_s"]),
-                    by=e["transporter"],
-                )
-            )
-        for e in self.under_way.get("empty_trips", []):
-            start = float(e["start_s"])
-            trip = self.trip_s(e["transporter"], e["from_cell"], e["to_cell"])
-            out.append(
-                _move(
-                    "empty",
-                    e["from_cell"],
-                    e["to_cell"],
-                    start,
-                    self.ends(start, None, trip),
-                    by=e["transporter"],
-                    under_way=True,
-                )
-            )
+        for kind, records in (("transport", "transports"), ("empty", "empty_trips")):
+            for t in self.executed.get(records, []):
+                out.append(self.trip(kind, t, float(t["end_s"])))
+            for t in self.under_way.get(records, []):
+                planned = None
+                if kind == "transport":
+                    key = (
+                        t["assembly"],
+                        t["transporter"],
+                        tuple(t["from_cell"]),
+                        tuple(t["to_cell"]),
+                    )
+                    planned = self.plan_transports.get(key)
+                travel = self.trip_s(t["transporter"], t["from_cell"], t["to_cell"])
+                end = self.ends(float(t["start_s"]), planned, travel)
+                out.append(self.trip(kind, t, end, under_way=True))
         return out
+
+    @staticmethod
+    def trip(kind: str, t: Mapping[str, Any], end: float, *, under_way: bool = False) -> Json:
+        """A transporter's trip record as a move (an empty trip carries nothing)."""
+        return _move(
+            kind,
+            t["from_cell"],
+            t["to_cell"],
+            float(t["start_s"]),
+            end,
+            carrying=t.get("assembly"),
+            by=t["transporter"],
+            under_way=under_way,
+        )
 
     def halt_failed(self, by_unit: Mapping[str, list[Json]]) -> None:
         """A unit that broke down on its way stops where it was at its failure."""
@@ -450,7 +429,8 @@ class _Builder:
 
     # -- sub-assemblies --------------------------------------------------------------
 
-    def assemblies(self, stations: list[Json]) -> list[Json]:
+    def assemblies(self, stations: list[Json], trips: list[Json]) -> list[Json]:
+        """Each sub-assembly seen so far: its operations and the trips that carried it."""
         ops: dict[str, list[Json]] = {}
         for s in stations:
             for o in s["operations"]:
@@ -458,7 +438,7 @@ class _Builder:
                     o | {"station": s["id"], "cell": s["cell"]}
                 )
         moves: dict[str, list[Json]] = {}
-        for m in self.transporter_moves():
+        for m in trips:
             if m["carrying"] is not None:
                 moves.setdefault(m["carrying"], []).append(m)
         planned: dict[str, int] = {}

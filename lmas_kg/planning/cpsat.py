@@ -197,9 +197,7 @@ def _ms(schedule: Schedule) -> float:
 
 def _improves(problem: PlanningProblem, a: Schedule, b: Schedule) -> bool:
     """Is realised plan `a` strictly better than `b` for the problem's objective? Under
-    `makespan` exactly `makespan(a) < makespan(b) − 1e-9`."""
-    if problem.objective == MAKESPAN:
-        return _ms(a) < _ms(b) - 1e-9
+    `makespan` exactly `makespan(a) < makespan(b) − 1e-9` (its key is the makespan alone)."""
     return improves(schedule_key(problem, a), schedule_key(problem, b))
 
 

@@ -13,7 +13,7 @@ tardiness, makespan) under `weighted_tardiness`.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from lmas_kg.planning.problem import PlanningProblem, ticks
 from lmas_kg.planning.schedule import OrderOutcome, Schedule
@@ -25,6 +25,7 @@ MAKESPAN = "makespan"
 WEIGHTED_TARDINESS = "weighted_tardiness"
 OBJECTIVES = (MAKESPAN, WEIGHTED_TARDINESS)
 DEFAULT_PRIORITY = 1
+N = TypeVar("N", int, float)
 
 
 def weight(problem: PlanningProblem, order: str) -> int:
@@ -46,9 +47,9 @@ def weighted_tardiness_s(problem: PlanningProblem, completion: Mapping[str, floa
     return total
 
 
-def completion_by_order(ends: Iterable[tuple[str, float]]) -> dict[str, float]:
-    """The latest end per order from (order, end) pairs."""
-    out: dict[str, float] = {}
+def completion_by_order(ends: Iterable[tuple[str, N]]) -> dict[str, N]:
+    """The latest end per order from (order, end) pairs (seconds, or ticks)."""
+    out: dict[str, N] = {}
     for order, end in ends:
         out[order] = max(out.get(order, end), end)
     return out
@@ -69,17 +70,21 @@ def solution_key(inst: Instance, sol: Solution) -> tuple[int, ...]:
     prob = inst.problem
     if prob.objective == MAKESPAN:
         return (sol.makespan,)
-    done: dict[str, int] = {}
-    for op in prob.operations:
-        if op.id in sol.op_start:
-            end = sol.op_start[op.id] + sol.op_p(inst, op.id)
-            done[op.order] = max(done.get(op.order, end), end)
     total = 0
-    for order, end in done.items():
+    for order, end in completion_ticks(inst, sol).items():
         due = due_s(prob, order)
         if due is not None:
             total += weight(prob, order) * max(0, end - ticks(due, up=False))
     return (total, sol.makespan)
+
+
+def completion_ticks(inst: Instance, sol: Solution) -> dict[str, int]:
+    """Each order's completion in ticks under a plan in ticks (orders it places)."""
+    return completion_by_order(
+        (op.order, sol.op_start[op.id] + sol.op_p(inst, op.id))
+        for op in inst.problem.operations
+        if op.id in sol.op_start
+    )
 
 
 def improves(a: tuple[float, ...], b: tuple[float, ...], eps: float = 1e-9) -> bool:
@@ -90,10 +95,6 @@ def improves(a: tuple[float, ...], b: tuple[float, ...], eps: float = 1e-9) -> b
         if x > y + eps:
             return False
     return False
-
-
-def no_worse(a: tuple[float, ...], b: tuple[float, ...], eps: float = 1e-9) -> bool:
-    return not improves(b, a, eps)
 
 
 def order_outcomes(problem: PlanningProblem, schedule: Schedule) -> list[OrderOutcome]:

@@ -622,15 +622,19 @@ class PlanningModel:
         """Σ_o w_o T_o in ticks over the orders with a due date and a positive weight."""
         prob, m = self.inst.problem, self.m
         terms: list[cp_model.LinearExpr] = []
+        ends_of: dict[str, list[cp_model.IntVar]] = {}
+        for o in prob.operations:
+            ends_of.setdefault(o.order, []).append(self.end[o.id])
         for order in prob.order_windows:
             due, w = objective.due_s(prob, order), objective.weight(prob, order)
-            ends = [self.end[o.id] for o in prob.operations if o.order == order]
+            ends = ends_of.get(order, [])
             if due is None or w == 0 or not ends:
                 continue
             late = m.new_int_var(0, self.H, f"tardiness_{order}")
-            self.tardiness[order] = (late, ticks(due, up=False))
+            due_ticks = ticks(due, up=False)
+            self.tardiness[order] = (late, due_ticks)
             for end in ends:
-                m.add(late >= end - ticks(due, up=False))
+                m.add(late >= end - due_ticks)
             terms.append(w * late)
         return cp_model.LinearExpr.sum(terms)
 
@@ -720,13 +724,9 @@ class PlanningModel:
                     if mv:
                         self._hint(self.tstart[y], sol.transport_start[y])
         self._hint(self.makespan, sol.makespan)
+        done = objective.completion_ticks(inst, sol)
         for order, (late, due) in self.tardiness.items():
-            ends = [
-                sol.op_start[o.id] + sol.op_p(inst, o.id)
-                for o in prob.operations
-                if o.order == order and o.id in sol.op_start
-            ]
-            self._hint(late, max(0, max(ends, default=0) - due))
+            self._hint(late, max(0, done.get(order, 0) - due))
 
     def _hint(self, var: cp_model.IntVar, value: int) -> None:
         """Hint a variable once; constants (fixed domains) are left alone."""

@@ -157,6 +157,8 @@ def search_figures(schedule: Schedule) -> dict[str, Any]:
 
 
 def solution(schedule: Schedule) -> dict[str, Any]:
+    """A plan's figures, as a job's `result` and its history's `solution` both give them (a
+    job is in force when its figures are the plan graph's)."""
     return {
         "status": schedule.status,
         "makespan_s": schedule.makespan_s,

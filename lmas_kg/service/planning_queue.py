@@ -18,7 +18,7 @@ from lmas_kg.planning.progress import Progress
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.jobs import Job, JobRegistry, timestamp
 from lmas_kg.service.live_replan import LiveOutcome, LiveReplanner, live_mode
-from lmas_kg.service.planning_history import PlanningRecord
+from lmas_kg.service.planning_history import PlanningRecord, solution
 from lmas_kg.service.plans import Plans
 from lmas_kg.service.system_knowledge import SystemKnowledge
 
@@ -136,14 +136,7 @@ class PlanningQueue:
         else:
             schedule = plan(case, time_limit_s=limit, threads=self._config.plan_threads,
                             progress=progress)  # fmt: skip
-        result: dict[str, Any] = {
-            "status": schedule.status,
-            "makespan_s": schedule.makespan_s,
-            "lower_bound_s": schedule.lower_bound_s,
-            "gap": schedule.gap,
-            "solve_time_s": schedule.solve_time_s,
-            "reasons": schedule.extra.get("reasons"),
-        }
+        result: dict[str, Any] = solution(schedule) | {"reasons": schedule.extra.get("reasons")}
         if live is not None:  # planned into the running execution, already in force
             result |= {"live": live.to_json(), "churn": live.churn}
             if live.plan is not None:

@@ -59,9 +59,9 @@ class HolonCommand:
     accepted_in: tuple[str, ...] | None
 
 
-#: holon kind -> its operator services; the one table both the guard and `allowed_commands`
-#: read. A station's unpause goes to IN_PROCESS instead when it holds an operation (the
-#: state model allows both from PAUSED).
+#: holon kind -> its operator services; the one table the guard, the services' transitions
+#: and `holon_allows` read. A station's unpause goes to IN_PROCESS instead when it holds an
+#: operation (the state model allows both from PAUSED).
 COMMANDS: dict[str, dict[str, HolonCommand]] = {
     "order": {
         "pause": HolonCommand("PAUSED", ("IN_PROCESS",)),
@@ -80,7 +80,6 @@ COMMANDS: dict[str, dict[str, HolonCommand]] = {
         "abort": HolonCommand("FAILURE", ("IN_MOTION", "SETUP", "IN_PROCESS")),
     },
 }
-ORDER_COMMANDS = COMMANDS["order"]
 #: the HOLLONTO class's local name -> the holon kind of `COMMANDS` and `state_iri`
 KIND_OF_CLASS = {
     "OrderHolon": "order",
@@ -167,10 +166,12 @@ def holon_allows(system: HolonSystem, kind: str, holon: str, state: str | None) 
     return [n for n in names if accepted(n)]
 
 
-def _fire_command(system: HolonSystem, holon: str, name: str, cause: str) -> None:
-    command = ORDER_COMMANDS[name]
+def _fire_command(system: HolonSystem, kind: str, holon: str, name: str) -> None:
+    """The transition of operator service `name` of a `kind` holon, as `COMMANDS` says it
+    (expected in its first accepted state)."""
+    command = COMMANDS[kind][name]
     expected = None if command.accepted_in is None else command.accepted_in[0]
-    system.fire(holon, "order", command.to, cause, expected=expected)
+    system.fire(holon, kind, command.to, f"{name}(): operator", expected=expected)
 
 
 def _order_holon(system: HolonSystem, order_id: str) -> tuple[str, str]:
@@ -196,7 +197,7 @@ def pause(system: HolonSystem, order_id: str) -> None:
     """pause(): the order holds; its running operations are suspended (station PAUSED), its
     waiting sub-assemblies PAUSED; nothing new starts until `unpause`."""
     holon, order = _order_holon(system, order_id)
-    _fire_command(system, holon, "pause", "pause(): operator")
+    _fire_command(system, "order", holon, "pause")
     for op in _running_ops(system, order):
         o = system.local.ops[op]
         _hold_operation(system, op, f"pause(): {o.id}")
@@ -218,7 +219,7 @@ def unpause(system: HolonSystem, order_id: str) -> None:
         o = system.local.ops[op]
         if o.order == order and system.operator_holds.get(o.station_holon) != "pause":
             _release_operation(system, op, f"unpause(): {o.id}")
-    _fire_command(system, holon, "unpause", "unpause(): operator")
+    _fire_command(system, "order", holon, "unpause")
 
 
 def _hold_operation(system: HolonSystem, op: str, cause: str) -> None:
@@ -239,7 +240,7 @@ def replan(system: HolonSystem, order_id: str) -> None:
     """replan(): the order waits for an updated schedule (IN_REPLAN); running operations
     finish, nothing new starts."""
     holon, _ = _order_holon(system, order_id)
-    _fire_command(system, holon, "replan", "replan(): operator")
+    _fire_command(system, "order", holon, "replan")
 
 
 def update_schedule(system: HolonSystem, order_id: str) -> None:
@@ -247,7 +248,7 @@ def update_schedule(system: HolonSystem, order_id: str) -> None:
     holons read their part of the plan in force from the plan graph as they go, so this
     re-sends nothing: a reorganisation replaces that graph first."""
     holon, _ = _order_holon(system, order_id)
-    _fire_command(system, holon, "update_schedule", "update_schedule(): operator")
+    _fire_command(system, "order", holon, "update_schedule")
 
 
 # -- station services (R35, R37) -----------------------------------------------------
@@ -270,7 +271,7 @@ def pause_station(system: HolonSystem, station_id: str) -> None:
         for op in running:
             _hold_operation(system, op, f"pause(): operator, {system.local.ops[op].id}")
     else:
-        system.fire(holon, "station", "PAUSED", "pause(): operator", expected="IDLE")
+        _fire_command(system, "station", holon, "pause")
     system.operator_holds[holon] = "pause"
 
 
@@ -282,7 +283,7 @@ def unpause_station(system: HolonSystem, station_id: str) -> None:
         for op in held:
             _release_operation(system, op, f"unpause(): operator, {system.local.ops[op].id}")
     else:
-        system.fire(holon, "station", "IDLE", "unpause(): operator", expected="PAUSED")
+        _fire_command(system, "station", holon, "unpause")
     system.operator_holds.pop(holon, None)
 
 
@@ -291,7 +292,7 @@ def replan_station(system: HolonSystem, station_id: str) -> None:
     until `update_schedule` or `resetup`. The state model lets only a station without a
     running operation go IN_REPLAN, so it is accepted when the station is IDLE."""
     holon, _ = _station_holon(system, station_id)
-    system.fire(holon, "station", "IN_REPLAN", "replan(): operator", expected="IDLE")
+    _fire_command(system, "station", holon, "replan")
     system.operator_holds[holon] = "replan"
 
 
@@ -299,7 +300,7 @@ def resetup_station(system: HolonSystem, station_id: str) -> None:
     """resetup(): the station sets up again (IN_SETUP, its setup time, then IDLE); its
     units stay in it (SETUP)."""
     holon, station = _station_holon(system, station_id)
-    system.fire(holon, "station", "IN_SETUP", "resetup(): operator", expected="IN_REPLAN")
+    _fire_command(system, "station", holon, "resetup")
     system.operator_holds.pop(holon, None)
     system.world.resetup(station)
 
@@ -308,7 +309,7 @@ def update_station_schedule(system: HolonSystem, station_id: str) -> None:
     """update_schedule(): the station has its schedule again and is IDLE; as for an order,
     its part of the plan in force is read from the plan graph, nothing is re-sent."""
     holon, _ = _station_holon(system, station_id)
-    system.fire(holon, "station", "IDLE", "update_schedule(): operator", expected="IN_REPLAN")
+    _fire_command(system, "station", holon, "update_schedule")
     system.operator_holds.pop(holon, None)
 
 

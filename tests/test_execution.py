@@ -61,7 +61,7 @@ def test_the_record_has_the_execution_json_shape():
         "transitions", "wall_time_s", "operations", "disruptions", "schedule", "executed",
     ):  # fmt: skip
         assert key in out
-    assert out["transitions"] == 90
+    assert out["transitions"] == 94  # two order holons (one per assembly), 4 each
     assert set(out["operations"][0]) == {
         "id", "station", "planned_start_s", "planned_end_s", "start_s", "end_s",
     }  # fmt: skip
@@ -146,7 +146,7 @@ def test_lmas_run_writes_the_record_and_both_gantt_charts(tmp_path):
     out = tmp_path / "out"
     assert main(["run", str(CASE), "--schedule", str(SCHEDULE), "-o", str(out)]) == 0
     record = json.loads((out / "execution.json").read_text())
-    assert record["drift_s"] == 0.0 and record["transitions"] == 90
+    assert record["drift_s"] == 0.0 and record["transitions"] == 94
     assert (out / "gantt.png").stat().st_size > 1000
     page = (out / "gantt.html").read_text()
     assert "<svg" in page and "AH-0-OP-X_1" in page

@@ -53,7 +53,7 @@ def record_violations(ex: Execution) -> set[str]:
 
 def finish(ex: Execution) -> None:
     ex.run()
-    assert ex.finished and state(ex, "OH-ORDER_1") == "DONE"
+    assert ex.finished and state(ex, "OH-ORDER_1-AH-0") == state(ex, "OH-ORDER_1-AH-1") == "DONE"
 
 
 def test_the_command_table_follows_the_state_models(tiny_execution):
@@ -78,7 +78,7 @@ def test_station_pause_suspends_its_running_operation_and_unpause_resumes_it(tin
     ex.run(until=200.0)  # AH-0-OP-X_2 runs 150-270 on SH_1
     assert allows(ex, "SH-SH_1") == ["pause"]
     hms.pause_station(ex.system, "SH_1")
-    assert state(ex, "SH-SH_1") == "PAUSED" and state(ex, "OH-ORDER_1") == "IN_PROCESS"
+    assert state(ex, "SH-SH_1") == "PAUSED" and state(ex, "OH-ORDER_1-AH-0") == "IN_PROCESS"
     assert allows(ex, "SH-SH_1") == ["unpause"]
     ex.run(until=300.0)
     assert state(ex, "SH-SH_1") == "PAUSED"
@@ -141,10 +141,10 @@ def test_station_resetup_takes_its_setup_time_again_then_goes_on(tiny_execution)
 def test_order_update_schedule_ends_its_replan(tiny_execution):
     ex = tiny_execution
     ex.run(until=100.0)
-    hms.replan(ex.system, "ORDER_1")
-    assert allows(ex, "OH-ORDER_1") == ["update_schedule"]
-    hms.update_schedule(ex.system, "ORDER_1")
-    assert state(ex, "OH-ORDER_1") == "PLANNED"
+    hms.replan(ex.system, "AH-0")
+    assert allows(ex, "OH-ORDER_1-AH-0") == ["update_schedule"]
+    hms.update_schedule(ex.system, "AH-0")
+    assert state(ex, "OH-ORDER_1-AH-0") == "PLANNED"
     finish(ex)
 
 
@@ -152,17 +152,17 @@ def test_commands_a_state_does_not_allow_are_not_offered(tiny_execution):
     ex = tiny_execution
     ex.start()
     assert allows(ex, "SH-SH_1") == []  # INIT
-    assert allows(ex, "OH-ORDER_1") == ["replan"]  # PLANNED: not pause
+    assert allows(ex, "OH-ORDER_1-AH-0") == ["replan"]  # PLANNED: not pause
     assert allows(ex, "AEH-rt1_1") == []  # IDLE: nothing to abort
     ex.run(until=5.0)
     assert state(ex, "AEH-rt1_1") == "IN_MOTION" and allows(ex, "AEH-rt1_1") == ["abort"]
     ex.run(until=200.0)
     assert allows(ex, "SH-SH_1") == ["pause"]  # IN_PROCESS: no replan, no resetup
     assert allows(ex, "AEH-rt1_1") == ["abort"]
-    hms.pause(ex.system, "ORDER_1")
+    hms.pause(ex.system, "AH-0")
     # paused by its order holon: only the order's unpause resumes it
     assert state(ex, "SH-SH_1") == "PAUSED" and allows(ex, "SH-SH_1") == []
-    hms.unpause(ex.system, "ORDER_1")
+    hms.unpause(ex.system, "AH-0")
     assert state(ex, "SH-SH_1") == "IN_PROCESS"
 
 
@@ -170,9 +170,9 @@ def test_an_order_unpause_leaves_a_station_the_operator_paused_paused(tiny_execu
     ex = tiny_execution
     ex.run(until=200.0)
     hms.pause_station(ex.system, "SH_1")
-    hms.pause(ex.system, "ORDER_1")
+    hms.pause(ex.system, "AH-0")
     assert allows(ex, "SH-SH_1") == []  # it holds an operation of a paused order
-    hms.unpause(ex.system, "ORDER_1")
+    hms.unpause(ex.system, "AH-0")
     assert state(ex, "SH-SH_1") == "PAUSED" and allows(ex, "SH-SH_1") == ["unpause"]
     ex.run(until=250.0)
     hms.unpause_station(ex.system, "SH_1")

@@ -38,7 +38,15 @@ def test_broker_creates_every_holon_kind_linked_to_what_it_controls(tiny_executi
     assert {v.kind for v in snap.values()} == HOLON_CLASSES
     sh1 = snap[holon(tiny_execution, "SH-SH_1")]
     assert sh1.controls == ns.instance_iri("station", "SH_1") and sh1.state == "INIT"
-    assert snap[holon(tiny_execution, "OH-ORDER_1")].state == "PLANNED"
+    orders = {v.id: v for v in snap.values() if v.kind == "OrderHolon"}
+    assert sorted(orders) == ["OH-ORDER_1-AH-0", "OH-ORDER_1-AH-1"]  # one per assembly
+    for a in ("AH-0", "AH-1"):  # each controls (routes) its assembly
+        assert orders[f"OH-ORDER_1-{a}"].controls == ns.instance_iri("assembly", a)
+    assert {v.state for v in orders.values()} == {"PLANNED"}
+    assert sorted(hms.order_holons(tiny_execution.system, "ORDER_1")) == sorted(
+        v.holon for v in orders.values()
+    )
+    assert hms.order_holons(tiny_execution.system, "NO_SUCH_ORDER") == []
     assert snap[holon(tiny_execution, "AEH-rt1_1")].state == "IDLE"
     assert snap[holon(tiny_execution, "AEH-rt1_1")].location == ns.cell_iri(0, 0)
     assert snap[holon(tiny_execution, "SAH-AH-0")].controls == ns.instance_iri(
@@ -52,7 +60,7 @@ def test_an_illegal_transition_is_refused_and_changes_nothing(tiny_execution):
     tiny_execution.start()
     before = exec_quads(tiny_execution.store)
     count = tiny_execution.transitions
-    order = holon(tiny_execution, "OH-ORDER_1")
+    order = holon(tiny_execution, "OH-ORDER_1-AH-0")
     with pytest.raises(IllegalTransition):  # PLANNED -> DONE is not in the state model
         tiny_execution.system.fire(
             order,
@@ -101,7 +109,7 @@ def test_the_log_audit_catches_a_forged_illegal_transition(tiny_execution):
 
     forged = [  # DONE -> INIT, written around the guarded writer
         (ox.NamedNode(ns.RDF + "type"), hol("StateTransitionEvent")),
-        (hol("ofHolon"), ox.NamedNode(holon(tiny_execution, "OH-ORDER_1"))),
+        (hol("ofHolon"), ox.NamedNode(holon(tiny_execution, "OH-ORDER_1-AH-0"))),
         (hol("fromState"), hol("Order_DONE")),
         (hol("toState"), hol("Order_INIT")),
         (hol("sequenceNumber"), typed("999999", "integer")),
@@ -148,18 +156,25 @@ def state_iri_of(view: hms.HolonView) -> str:
     return state_iri(prefix, view.state)
 
 
+def order_states(ex: Execution) -> dict[str, str | None]:
+    return {v.id: v.state for v in hms.snapshot(ex.store).values() if v.kind == "OrderHolon"}
+
+
 def test_pause_and_unpause_hold_the_order_and_slip_the_rest(tiny_execution):
     tiny_execution.run(until=200.0)  # AH-0-OP-X_2 runs 150-270 on SH_1
-    hms.pause(tiny_execution.system, "ORDER_1")
+    hms.pause(tiny_execution.system, "AH-0")  # the order holon of assembly AH-0 only
     snap = hms.snapshot(tiny_execution.store)
-    assert snap[holon(tiny_execution, "OH-ORDER_1")].state == "PAUSED"
+    assert order_states(tiny_execution) == {
+        "OH-ORDER_1-AH-0": "PAUSED",
+        "OH-ORDER_1-AH-1": "PLANNED",
+    }
     assert snap[holon(tiny_execution, "SH-SH_1")].state == "PAUSED"
     tiny_execution.run(until=500.0)
     assert hms.snapshot(tiny_execution.store)[holon(tiny_execution, "SH-SH_1")].state == "PAUSED"
-    hms.unpause(tiny_execution.system, "ORDER_1")
+    hms.unpause(tiny_execution.system, "AH-0")
     tiny_execution.run()
     assert tiny_execution.finished
-    assert hms.snapshot(tiny_execution.store)[holon(tiny_execution, "OH-ORDER_1")].state == "DONE"
+    assert set(order_states(tiny_execution).values()) == {"DONE"}
     ends = tiny_execution.store.select(render("executed_operations"))
     assert max(float(r["end"].value) for r in ends) == pytest.approx(590.0 + 300.0)
     assert event_log_violations(tiny_execution.store) == []
@@ -167,13 +182,15 @@ def test_pause_and_unpause_hold_the_order_and_slip_the_rest(tiny_execution):
 
 def test_replan_holds_new_work_until_the_schedule_is_updated(tiny_execution):
     tiny_execution.run(until=100.0)
-    hms.replan(tiny_execution.system, "ORDER_1")
+    hms.replan(tiny_execution.system, "AH-0")
     tiny_execution.run(until=400.0)
     started = tiny_execution.store.select(render("executed_operations"))
-    assert sum(1 for r in started if r["start"] is not None) == 1  # only the running one
-    hms.update_schedule(tiny_execution.system, "ORDER_1")
+    # only the running one: AH-1's next work waits for AH-0's on SH_1
+    assert sum(1 for r in started if r["start"] is not None) == 1
+    assert order_states(tiny_execution)["OH-ORDER_1-AH-0"] == "IN_REPLAN"
+    hms.update_schedule(tiny_execution.system, "AH-0")
     tiny_execution.run()
-    assert hms.snapshot(tiny_execution.store)[holon(tiny_execution, "OH-ORDER_1")].state == "DONE"
+    assert set(order_states(tiny_execution).values()) == {"DONE"}
     assert event_log_violations(tiny_execution.store) == []
 
 

@@ -15,6 +15,7 @@ from fastapi_offline import FastAPIOffline
 from lmas_api import errors
 from lmas_api.routes import (
     disruptions,
+    equipment,
     events,
     floor,
     holons,
@@ -40,6 +41,8 @@ STATIC = Path(__file__).parent / "static"
 def service_config(settings: Settings) -> ServiceConfig:
     return ServiceConfig(
         plan_time_limit_s=settings.plan_time_limit_s,
+        live_time_limit_s=settings.live_time_limit_s,
+        live_mode=settings.live_mode,
         plan_threads=settings.plan_threads,
         default_speed=settings.simulation_speed,
         sparql=EndpointConfig(
@@ -87,7 +90,7 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
     app.state.settings = settings
     errors.install(app)
     for module in (knowledge, orders, jobs, planning, schedule, snapshot, holons, simulation,
-                   disruptions, events, floor, sparql, ontology, ui):  # fmt: skip
+                   disruptions, equipment, events, floor, sparql, ontology, ui):  # fmt: skip
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     app.add_middleware(errors.JsonBodyGuard, max_depth=settings.max_json_depth)
@@ -96,7 +99,7 @@ def create_app(settings: Settings | None = None, service: Service | None = None)
         app.add_middleware(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
-            allow_methods=["GET", "POST", "PUT"],
+            allow_methods=["GET", "POST", "PUT", "DELETE"],
             allow_headers=["Authorization", "Content-Type", "Idempotency-Key", "Accept"],
         )
     return app

@@ -122,7 +122,16 @@ class Progress(BaseModel):
 
 
 class LiveReplan(BaseModel):
-    mode: str = Field(description="replan | append")
+    mode: str = Field(description="replan | insert | append | auto")
+    chosen: str | None = Field(
+        None, description="the mode whose plan was put in force (`auto`: the better)"
+    )
+    predicted: dict[str, list[float]] | None = Field(
+        None, description="`auto`: each mode's objective key (its figures, the better lower)"
+    )
+    objective_value: float | None = Field(
+        None, description="the plan's figure: weighted tardiness, else makespan"
+    )
     now_s: float = Field(description="the execution's time when the state was taken")
     commit_s: float = Field(description="t_c: what starts before it kept its plan")
     charge_s: float = Field(description="simulated seconds charged for the planning")
@@ -251,8 +260,29 @@ class OrderOut(BaseModel):
     order: dict[str, Any]
     assemblies: list[str]
     job: str | None
-    holon: str | None
+    holons: list[str] = Field(
+        description="its order holons, one per assembly (empty until an execution runs)"
+    )
     progress: OrderProgress
+    changes: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="its changes (cancel, update), oldest first: seq, kind, who, recorded_at "
+        "(wall time), at_s (simulated time, null when no run was under way), change",
+    )
+
+
+class OrderChanged(BaseModel):
+    """The answer to a cancel or an update of an order."""
+
+    order: str
+    change: dict[str, Any] = Field(description="the change as recorded (as in `changes`)")
+    removed: list[str] | None = Field(None, description="a cancel's assemblies left out")
+    kept: list[str] | None = Field(None, description="a cancel's begun assemblies, finished")
+    note: str | None = Field(None, description="what a cancel did, in words")
+    live: dict[str, Any] | None = Field(
+        None, description="the live re-plan a cancel during a run put in force"
+    )
+    job: dict[str, Any] | None = Field(None, description="the planning job queued, if any")
 
 
 # -- holons, snapshot, simulation, events -------------------------------------------------------
@@ -392,3 +422,64 @@ class DisruptionOut(BaseModel):
     requested: str
     at_operation_end: str | None
     requested_at_s: float
+
+
+class EquipmentUnitIn(BaseModel):
+    """One unit, as an entry of assembly_equipment.json (inputs.md): checked as the file is."""
+
+    model_config = ConfigDict(
+        extra="allow",
+        json_schema_extra={"example": {"id": "rt2_2", "equipment_type": "rt2", "location": [0, 0]}},
+    )
+
+    id: Any = None
+    equipment_type: Any = None
+    location: Any = None
+
+
+class MaintenanceRequest(BaseModel):
+    """A maintenance window in simulated seconds: `from_s` (omitted: now) to `until_s`."""
+
+    model_config = ConfigDict(
+        extra="allow", json_schema_extra={"example": {"from_s": 300.0, "until_s": 900.0}}
+    )
+
+    from_s: Any = None
+    until_s: Any = None
+
+
+class EquipmentChangeOut(BaseModel):
+    """One equipment change as recorded (a hol:EquipmentChange event)."""
+
+    seq: int
+    unit: str
+    kind: str = Field(description="added | maintenance | returned")
+    at_s: float = Field(description="the simulated time it was made")
+    requested_by: str
+    recorded_at: str
+    cause: str
+    window: dict[str, float] | None = Field(description="a maintenance change's from_s, until_s")
+
+
+class EquipmentChangeAccepted(BaseModel):
+    change: EquipmentChangeOut
+    job: str | None = Field(description="the planning job that re-plans with the change, if any")
+    unit: dict[str, Any] | None = None
+
+
+class EquipmentUnitOut(BaseModel):
+    id: str
+    equipment_type: str
+    kind: str | None
+    location: list[int] = Field(description="its cell at time 0 (or when it was added)")
+    added: bool = Field(description="added during the run (POST /equipment)")
+    state: str | None = Field(description="its holon's state, when the simulation has one")
+    cell: list[int] | None = Field(description="where its holon is now")
+    maintenance: dict[str, float] | None
+    available: bool = Field(description="not inside a maintenance window now")
+
+
+class EquipmentList(BaseModel):
+    time_s: float
+    units: list[EquipmentUnitOut]
+    changes: list[EquipmentChangeOut]

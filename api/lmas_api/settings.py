@@ -35,6 +35,8 @@ class Settings:
     max_json_depth: int = 64  # deeper JSON bodies are refused (422) before they are parsed
     worker_threads: int = 128  # threads for the (blocking) route functions
     plan_time_limit_s: float = 30.0
+    live_time_limit_s: float = 3.0  # a re-plan for orders arriving while the plan runs
+    live_mode: str = "replan"  # replan | insert | append | auto (an order may ask otherwise)
     plan_threads: int = 2
     simulation_speed: float = 60.0
 

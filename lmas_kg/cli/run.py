@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from lmas_kg.cli import Subparsers
 
@@ -49,11 +49,44 @@ def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         "state while the plan runs; repeatable (those at one time are planned together)",
     )
     p.add_argument(
+        "--cancel",
+        action="append",
+        default=[],
+        metavar="ORDER@t=SECONDS",
+        help="cancel ORDER at simulated time SECONDS: its assemblies not begun leave the plan "
+        "(re-planned from the state), the begun ones finish; repeatable",
+    )
+    p.add_argument(
+        "--add-unit",
+        action="append",
+        default=[],
+        metavar="FILE@t=SECONDS",
+        help="a unit (FILE: one assembly_equipment.json entry) added at simulated time SECONDS "
+        "and planned with from the state; repeatable",
+    )
+    p.add_argument(
+        "--maintenance",
+        action="append",
+        default=[],
+        metavar="UNIT@FROM-UNTIL",
+        help="take UNIT out for maintenance at simulated time FROM (it finishes what it is "
+        "committed to, then takes no new work) and give it work again at UNTIL; repeatable",
+    )
+    p.add_argument(
         "--live-mode",
-        choices=("replan", "append"),
+        choices=("replan", "insert", "append", "auto"),
         default="replan",
-        help="how arriving orders are planned: replan all unstarted work (default) or "
-        "append the new work after the running plan",
+        help="how arriving orders are planned: replan all unstarted work (default), insert "
+        "the new work into the running plan's gaps and free units, append it after the "
+        "running plan, or auto (the better of insert and replan)",
+    )
+    p.add_argument(
+        "--stability-weight",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="replan/auto: each change of the running plan costs this many seconds of "
+        "makespan (default 0: changes are free)",
     )
     p.add_argument(
         "--replan-limit",
@@ -75,6 +108,19 @@ def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     )
     p.set_defaults(handler=_run)
     return p
+
+
+def _cancel_line(r: dict[str, Any]) -> str:
+    """A cancel of `live_replans`: what it removed and kept, and its re-plan if any."""
+    removed = ", ".join(r["removed"]) or "nothing"
+    kept = f", kept {', '.join(r['kept'])} (begun)" if r["kept"] else ""
+    line = f"  cancel at {r['at_s']:.1f} s    {r['cancel']}: removed {removed}{kept}"
+    if "planning_wall_s" in r:
+        line += (
+            f"; {r['mode']}, planned in {r['planning_wall_s']:.1f} s (charged "
+            f"{r['charge_s']:.1f} s), makespan {r['makespan_s']:.1f} s, churn {r['churn']}"
+        )
+    return line
 
 
 def report(record: ExecutionRecord) -> str:
@@ -101,8 +147,14 @@ def report(record: ExecutionRecord) -> str:
         + f"   ({num(x.get('simulated_s_per_wall_s'), '')} simulated s per wall s)",
     ]
     for r in x.get("live_replans", []):
+        if "cancel" in r:
+            lines.append(_cancel_line(r))
+            continue
         lines.append(
-            f"  orders at {r['at_s']:.1f} s    {', '.join(r['orders'])}: {r['mode']}, "
+            f"  {'orders' if r['orders'] else 'units '} at {r['at_s']:.1f} s    "
+            f"{', '.join(r['orders'] + r.get('equipment', []))}: {r['mode']}"
+            + (f" ({r['chosen']})" if r.get("chosen") not in (None, r["mode"]) else "")
+            + ", "
             f"planned in {r['planning_wall_s']:.1f} s (charged {r['charge_s']:.1f} s), "
             f"makespan {num(r['makespan_s'])}, churn {r['churn']}"
         )
@@ -125,12 +177,23 @@ def _run(args: argparse.Namespace) -> int:
     from lmas_kg.disruption import FailureSpecError, parse_failure
     from lmas_kg.knowledge.case import Case, read_json_files
     from lmas_kg.planning.schedule import Schedule
-    from lmas_kg.service.run_case import RunError, parse_order_arrival, run_case, write_outputs
+    from lmas_kg.service.run_case import (
+        RunError,
+        parse_maintenance,
+        parse_order_arrival,
+        parse_order_cancel,
+        parse_unit_arrival,
+        run_case,
+        write_outputs,
+    )
     from lmas_kg.simulation.noise import NoiseError
 
     try:
         failures = [parse_failure(f) for f in (getattr(args, "fail", None) or [])]
         orders = [parse_order_arrival(o) for o in (getattr(args, "order", None) or [])]
+        units = [parse_unit_arrival(u) for u in (getattr(args, "add_unit", None) or [])]
+        windows = [parse_maintenance(m) for m in (getattr(args, "maintenance", None) or [])]
+        cancels = [parse_order_cancel(c) for c in (getattr(args, "cancel", None) or [])]
     except (FailureSpecError, RunError) as exc:
         print(f"lmas run: {exc}", file=sys.stderr)
         return 1
@@ -154,8 +217,12 @@ def _run(args: argparse.Namespace) -> int:
             failures=failures,
             disruption=disruption,
             orders=orders,
+            units=units,
+            maintenance=windows,
+            cancels=cancels,
             live={
                 "mode": getattr(args, "live_mode", "replan"),
+                "stability_weight_s": getattr(args, "stability_weight", 0.0),
                 "time_limit_s": disruption["replan_limit_s"],
                 "charge_factor": disruption["charge_factor"],
                 "charge_s": disruption["charge_s"],

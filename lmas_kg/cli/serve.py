@@ -29,13 +29,16 @@ def add_serve_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
                    help="seconds a SPARQL query may run (default 10)")  # fmt: skip
     p.add_argument("--plan-time-limit", type=float, default=None, dest="plan_time_limit_s",
                    help="the most seconds a planning job may take (default 30)")  # fmt: skip
+    p.add_argument("--live-time-limit", type=float, default=None, dest="live_time_limit_s",
+                   help="seconds a re-plan for orders arriving during a run may take "
+                        "(default 3)")  # fmt: skip
     p.add_argument("--log-level", default="info")
     p.set_defaults(handler=run_serve)
     return p
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    from lmas_api.main import create_app
+    from lmas_api.main import create_app, service_config
     from lmas_api.serving import serve
     from lmas_api.settings import Settings
 
@@ -49,7 +52,9 @@ def run_serve(args: argparse.Namespace) -> int:
             sparql_update=args.sparql_update,
             sparql_timeout_s=args.sparql_timeout_s,
             plan_time_limit_s=args.plan_time_limit_s,
+            live_time_limit_s=args.live_time_limit_s,
         )
+        service_config(settings)  # the domain's checks of the settings, before starting
     except ValueError as exc:
         print(f"lmas serve: {exc}", file=sys.stderr)
         return 2

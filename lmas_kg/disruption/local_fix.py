@@ -3,7 +3,9 @@
 The spare takes over the failed unit's place in the plan in force: at its station and at
 the later stations it was still to join. Where work was left on the station (or it was
 still forming) the station re-sets up when the spare has arrived (FAILURE -> IN_SETUP ->
-IDLE) and the paused orders resume; the rest of the plan slips by cause and effect. A
+IDLE) and the order holons it paused resume (only those whose next work needed the
+station paused: the other assemblies went on); the rest of the plan slips by cause and
+effect. A
 station with no work left is repaired without a resetup.
 """
 
@@ -202,7 +204,8 @@ def _resetup(smh: SwitchHolon, ctx: Handling, station: str, spare: str) -> None:
 
 
 def resetup_done(smh: SwitchHolon, station: str) -> None:
-    """The station set up with the spare: the local fix is done, its orders resume."""
+    """The station set up with the spare: the local fix is done, the order holons it paused
+    resume."""
     ctx = smh.run.resetups.pop(station, None)
     if ctx is None:
         return

@@ -149,7 +149,21 @@ def start_new_order_holons(system: HolonSystem) -> None:
     """Holons for the orders (their sub-assemblies and parts) that arrived during the run,
     brought to their starting states as the broker does at the start."""
     system.store.update(render_query("disruption/create_order_holons"))
-    for kind, cls, steps in _STARTING_STEPS:
+    _bring_to_start(system, _STARTING_STEPS)
+
+
+def start_new_equipment_holons(system: HolonSystem) -> None:
+    """Holons for the equipment units added during the run, at their cells and IDLE, as the
+    broker's at the start."""
+    system.store.update(render_query("disruption/create_equipment_holons"))
+    _bring_to_start(system, (("equipment", "AssemblyEquipmentHolon", (("IDLE", "init()"),)),))
+
+
+def _bring_to_start(
+    system: HolonSystem, starting: tuple[tuple[str, str, tuple[tuple[str, str], ...]], ...]
+) -> None:
+    """Fire the starting steps of every holon of these kinds still in its INIT state."""
+    for kind, cls, steps in starting:
         init = iri(state_iri(kind, "INIT"))
         for row in system.select("holons_in_state", **{"class": iri(ns.HOL + cls), "state": init}):
             for to, cause in steps:
@@ -168,6 +182,7 @@ def put_in_force(system: HolonSystem) -> None:
     """The broker distributes the plan now in the plan graph to the running holons."""
     system.store.update(render_query("disruption/create_station_holons"))
     start_new_order_holons(system)
+    start_new_equipment_holons(system)
     local = system.local
     local.__dict__.update(broker.read_local_schedules(system).__dict__)
     cancel_planned_wakeups(system)

@@ -1,10 +1,10 @@
 """REORGANIZATION: re-plan the rest from the state at the failure, without the failed units.
 
-Orders and idle stations go IN_REPLAN; what has begun is kept, the rest is re-planned
+Order holons and idle stations go IN_REPLAN; what has begun is kept, the rest is re-planned
 (`state.py` describes the factory to the planner), the planning time is charged to the
 simulated clock, and the new plan replaces the old one for every holon (the old one is kept
 as superseded). When the charge has passed, the stations the new plan keeps go back to
-IDLE, the others are dissolved, and the orders are PLANNED again.
+IDLE, the others are dissolved, and the order holons are PLANNED again.
 """
 
 from __future__ import annotations
@@ -94,8 +94,9 @@ def _give_up(smh: SwitchHolon, ctx: Handling, raw: Schedule | None) -> None:
         "reasons": reasons,
     }
     ctx.entry["outcome"] = "no new plan: the work of the failed station is lost"
-    for oh in ctx.paused:
-        smh.system.fire(oh, "order", "FAILURE", "fail(): no plan without the failed unit")
+    for oh in ctx.affected:  # paused or not: their work on the station is lost
+        if smh.state_of(oh) not in (ORDER["DONE"], ORDER["FAILURE"]):
+            smh.system.fire(oh, "order", "FAILURE", "fail(): no plan without the failed unit")
     smh.record_outcome(ctx, 0.0, None)
 
 
@@ -117,15 +118,15 @@ def _record(ctx: Handling, plan: Schedule, replanned: Replan) -> None:
 
 
 def _hold_for_the_new_plan(smh: SwitchHolon, ctx: Handling) -> list[str]:
-    """Orders (but those running, which may finish meanwhile) and idle or failed stations
-    wait IN_REPLAN; return those station holons."""
+    """Order holons (but those whose assembly has an operation running, which may finish
+    meanwhile) and idle or failed stations wait IN_REPLAN; return those station holons."""
     system = smh.system
-    running_orders = {system.local.ops[op].order for op in smh.world.running}
-    for holon, order in system.local.order_of_holon.items():
+    running = {system.local.ops[op].assembly for op in smh.world.running}
+    for holon, assembly in system.local.assembly_of_holon.items():
         state = smh.state_of(holon)
         if state in (ORDER["DONE"], ORDER["IN_REPLAN"]):
             continue
-        if order in running_orders and state != ORDER["PAUSED"]:
+        if assembly in running and state != ORDER["PAUSED"]:
             continue  # it may finish while the planner runs; a paused one cannot
         system.fire(holon, "order", "IN_REPLAN", f"replan(): reorganisation, {ctx.unit} failed")
     holding: list[str] = []
@@ -149,7 +150,7 @@ def _put_in_force(smh: SwitchHolon, plan: Schedule) -> None:
 
 def finish(smh: SwitchHolon, ctx: Handling, holding: list[str]) -> None:
     """The new plan is in force: the stations it keeps are IDLE again, the others (and
-    those with a failed unit) are dissolved, the orders PLANNED."""
+    those with a failed unit) are dissolved, the order holons PLANNED."""
     system, run = smh.system, smh.run
     run.busy_until = None
     local = system.local
@@ -168,7 +169,7 @@ def finish(smh: SwitchHolon, ctx: Handling, holding: list[str]) -> None:
             continue
         smh.world.dissolve(st)
         equipment_rules.leave_setup(system, st, f"dissolve() of {local.stations[st].id}")
-    for holon in local.order_of_holon:
+    for holon in local.assembly_of_holon:
         if smh.state_of(holon) == ORDER["IN_REPLAN"]:
             system.fire(holon, "order", "PLANNED", "update_schedule(): reorganised plan")
     for unit in list(local.unit_transports):

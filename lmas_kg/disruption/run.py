@@ -27,7 +27,7 @@ STATION = {
     s: state_iri("station", s) for s in ("IN_SETUP", "IDLE", "IN_PROCESS", "PAUSED", "FAILURE")
 }
 EQUIPMENT = {s: state_iri("equipment", s) for s in ("IDLE", "IN_MOTION", "FAILURE")}
-ORDER = {s: state_iri("order", s) for s in ("IN_PROCESS", "PAUSED", "DONE", "IN_REPLAN")}
+ORDER = {s: state_iri("order", s) for s in ("IN_PROCESS", "PAUSED", "DONE", "IN_REPLAN", "FAILURE")}
 
 
 def unit_iri(unit_id: str) -> str:
@@ -102,6 +102,7 @@ class Handling:
     kind: str  # standing | forming | none: the station formed, forming, or none
     t: float  # when the unit failed
     paused: list[str] = field(default_factory=list)  # order holons paused
+    affected: list[str] = field(default_factory=list)  # order holons with work left there
     formation: Formation | None = None  # a standing station before the failure
     has_work: bool = False  # operations were left on the station
     entry: dict[str, Any] = field(default_factory=dict)  # its record (`disruptions`)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 from lmas_kg.holons.sparql import render
 from lmas_kg.knowledge import namespaces as ns
@@ -135,6 +135,25 @@ def handing_on(state: PlanningState) -> PlanningState:
     if not closed:
         return state
     return dataclasses.replace(state, stations={**kept, **closed})
+
+
+def withheld(state: PlanningState, units: Collection[str]) -> PlanningState:
+    """`state` with `units` out of service (a maintenance window): the planner never gives
+    them new work, as it does not a failed unit's, but what they are committed to in the
+    frozen zone stays: every kept station holding one finishes its frozen work and then
+    dissolves (it takes no new work, as `handing_on`'s do), so the unit is free from then on
+    and the station's other units too."""
+    out = frozenset(units) - state.failed_units
+    if not out:
+        return state
+    closed = {
+        sid: dataclasses.replace(fs, accepts_new_work=False)
+        for sid, fs in state.stations.items()
+        if fs.dissolve_s is None and fs.accepts_new_work and out & set(fs.equipment)
+    }
+    return dataclasses.replace(
+        state, stations={**state.stations, **closed}, failed_units=state.failed_units | out
+    )
 
 
 def from_where_they_are(case: Case, schedule: Schedule, state: PlanningState) -> Schedule:

@@ -3,8 +3,9 @@
 A failure is injected on an equipment unit (now, at a simulated time, or at the end of a
 named operation). If the unit's station is executing an operation, that operation finishes
 first and nothing new starts there (SA21). Then, as transitions through the one guarded
-writer: the unit goes to FAILURE, its station to FAILURE, the order holons with work left
-on that station PAUSED, and the SMH handles it with the strategy `decision.py` chooses:
+writer: the unit goes to FAILURE, its station to FAILURE, the order holons (one per
+assembly) whose next work needs that station PAUSED, and the SMH handles it with the
+strategy `decision.py` chooses:
 
 - LOCAL_FIX (`local_fix.py`): the station calls the nearest free spare of the failed
   unit's type, which takes over the failed unit's place in the plan; the station re-sets up
@@ -336,7 +337,9 @@ class SwitchMechanism:
 
     def _stop_station(self, ctx: Handling, st: str, st_state: str | None) -> None:
         """The failed unit leaves station `st`: its setup stops, the station holon goes to
-        FAILURE and the orders running there pause."""
+        FAILURE and the order holons IN_PROCESS whose next work needs it pause (their next
+        unstarted operation is planned there, or one runs there); the order's other
+        assemblies, and those whose work there comes later, go on (fault isolation)."""
         system, world = self.system, self.world
         rec = world.stations.get(st)
         if ctx.kind == "standing" and rec is not None:
@@ -356,10 +359,11 @@ class SwitchMechanism:
             system.fire(station.holon, "station", "FAILURE", f"fail(): unit {ctx.unit} failed")
         system.held_stations.discard(st)
         rows = system.store.select(render_query("disruption/affected_orders", station=iri(st)))
+        ctx.has_work = bool(rows)
         for r in rows:
-            ctx.has_work = True
             oh = bound(r, "orderHolon")
-            if bound(r, "state") == ORDER["IN_PROCESS"]:
+            ctx.affected.append(oh)
+            if bound(r, "state") == ORDER["IN_PROCESS"] and value(r["next"]) == "true":
                 system.fire(oh, "order", "PAUSED", f"pause(): station {station.id} failed")
                 ctx.paused.append(oh)
 

@@ -2,8 +2,9 @@
 
 It creates every holon in the execution graph (one SPARQL update), reads each holon's
 local schedule back from the graph, brings the operational holons to their starting
-states (orders INIT -> PLANNABLE -> PLANNED, units, sub-assemblies and parts INIT -> IDLE)
-and asks the clock to wake holons at their planned times.
+states (order holons, one per assembly, INIT -> PLANNABLE -> PLANNED; units,
+sub-assemblies and parts INIT -> IDLE) and asks the clock to wake holons at their planned
+times.
 """
 
 from __future__ import annotations
@@ -48,10 +49,7 @@ def read_local_schedules(system: HolonSystem) -> LocalSchedules:
         local.ops[op.iri] = op
         local.stations[op.station].ops.append(op.iri)
         local.assembly_ops.setdefault(op.assembly, []).append(op.iri)
-        assemblies = local.order_assemblies.setdefault(op.order, [])
-        if op.assembly not in assemblies:
-            assemblies.append(op.assembly)
-        local.order_of_holon[op.order_holon] = op.order
+        local.assembly_of_holon[op.order_holon] = op.assembly
         local.sub_of_holon[op.sub_holon] = op.sub
         local.assembly_of_sub[op.sub] = op.assembly
     for r in system.select("local_moves"):

@@ -125,14 +125,13 @@ class LocalSchedules:
     moves: dict[str, LocalMove] = field(default_factory=dict)
     transports: dict[str, LocalTransport] = field(default_factory=dict)
     assembly_ops: dict[str, list[str]] = field(default_factory=dict)
-    order_assemblies: dict[str, list[str]] = field(default_factory=dict)
     unit_moves: dict[str, list[str]] = field(default_factory=dict)
     unit_transports: dict[str, list[str]] = field(default_factory=dict)
     sub_transports: dict[str, list[str]] = field(default_factory=dict)
     unit_holon: dict[str, str] = field(default_factory=dict)
     holon_unit: dict[str, str] = field(default_factory=dict)
     station_of_holon: dict[str, str] = field(default_factory=dict)
-    order_of_holon: dict[str, str] = field(default_factory=dict)
+    assembly_of_holon: dict[str, str] = field(default_factory=dict)  # order holon -> assembly
     sub_of_holon: dict[str, str] = field(default_factory=dict)
     assembly_of_sub: dict[str, str] = field(default_factory=dict)
 

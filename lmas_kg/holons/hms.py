@@ -1,5 +1,6 @@
 """HMS holon: the snapshot of every holon's state and data, from the graph alone (R48),
-and the operator services (R35, R37, thesis figures 36 and 45): order holons pause,
+and the operator services (R35, R37, thesis figures 36 and 45): order holons (one per
+assembly, each acting on its own route; `order_holons` lists a customer order's) pause,
 unpause, replan and update_schedule; station holons pause, unpause, resetup, replan and
 update_schedule; equipment holons abort (carried out by the disruption layer, see
 `lmas_kg.service.execution`)."""
@@ -174,50 +175,83 @@ def _fire_command(system: HolonSystem, kind: str, holon: str, name: str) -> None
     system.fire(holon, kind, command.to, f"{name}(): operator", expected=expected)
 
 
-def _order_holon(system: HolonSystem, order_id: str) -> tuple[str, str]:
-    order = ns.instance_iri("order", order_id)
-    for holon, o in system.local.order_of_holon.items():
-        if o == order:
-            return holon, order
-    raise KeyError(f"no order holon for {order_id!r}")
+def order_holons(system: HolonSystem, order_id: str) -> list[str]:
+    """The IRIs of the order holons of customer order `order_id`, one per assembly (its
+    individual order route), read from the execution graph (none before the holons
+    exist, nor for an unknown order)."""
+    rows = system.select("order_holons", order=iri(ns.instance_iri("order", order_id)))
+    return [bound(r, "holon") for r in rows]
 
 
-def _running_ops(system: HolonSystem, order: str) -> list[str]:
-    return [op for op in list(system.world.running) if system.local.ops[op].order == order]
+#: a customer order's state from its order holons' (one per assembly), the first that
+#: applies: CANCELLED when all are; then, the cancelled ones left out: DONE when all are;
+#: else FAILURE, IN_PROCESS, PAUSED, IN_REPLAN when any is; else IN_PROCESS when some are
+#: DONE (begun); else the least advanced of the rest
+_ORDER_STATE_PRECEDENCE = ("FAILURE", "IN_PROCESS", "PAUSED", "IN_REPLAN")
+_ORDER_STATE_START = ("INIT", "PLANNABLE", "PLANNED")
 
 
-def _subs(system: HolonSystem, order: str) -> list[str]:
+def order_state(states: Iterable[str | None]) -> str | None:
+    """The state of a customer order derived from its order holons' `states` (None: none
+    has a state yet)."""
+    have = [s for s in states if s is not None]
+    if not have:
+        return None
+    if all(s == "CANCELLED" for s in have):
+        return "CANCELLED"
+    have = [s for s in have if s != "CANCELLED"]  # done without its cancelled assemblies
+    if all(s == "DONE" for s in have):
+        return "DONE"
+    for state in _ORDER_STATE_PRECEDENCE:
+        if state in have:
+            return state
+    if "DONE" in have:
+        return "IN_PROCESS"
+    return next((s for s in _ORDER_STATE_START if s in have), have[0])
+
+
+def _order_holon(system: HolonSystem, assembly_id: str) -> tuple[str, str]:
+    """The order holon of assembly `assembly_id` (what it controls) and the assembly."""
+    assembly = ns.instance_iri("assembly", assembly_id)
+    for holon, a in system.local.assembly_of_holon.items():
+        if a == assembly:
+            return holon, assembly
+    raise KeyError(f"no order holon for assembly {assembly_id!r}")
+
+
+def _running_ops(system: HolonSystem, assembly: str) -> list[str]:
+    return [op for op in list(system.world.running) if system.local.ops[op].assembly == assembly]
+
+
+def _sub_holon(system: HolonSystem, assembly: str) -> str:
     local = system.local
-    return [
-        local.ops[local.assembly_ops[a][0]].sub_holon for a in local.order_assemblies.get(order, [])
-    ]
+    return local.ops[local.assembly_ops[assembly][0]].sub_holon
 
 
-def pause(system: HolonSystem, order_id: str) -> None:
-    """pause(): the order holds; its running operations are suspended (station PAUSED), its
-    waiting sub-assemblies PAUSED; nothing new starts until `unpause`."""
-    holon, order = _order_holon(system, order_id)
+def pause(system: HolonSystem, assembly_id: str) -> None:
+    """pause(): the order holon of assembly `assembly_id` holds; its running operation is
+    suspended (station PAUSED), its waiting sub-assembly PAUSED; nothing new starts on its
+    route until `unpause`. The order's other assemblies go on."""
+    holon, assembly = _order_holon(system, assembly_id)
     _fire_command(system, "order", holon, "pause")
-    for op in _running_ops(system, order):
+    for op in _running_ops(system, assembly):
         o = system.local.ops[op]
         _hold_operation(system, op, f"pause(): {o.id}")
-    idle = state_iri("sub-assembly", "IDLE")
-    for sub in _subs(system, order):
-        if system.writer.current.get(sub) == idle:
-            system.fire(sub, "sub-assembly", "PAUSED", "pause(): operator", expected="IDLE")
+    sub = _sub_holon(system, assembly)
+    if system.writer.current.get(sub) == state_iri("sub-assembly", "IDLE"):
+        system.fire(sub, "sub-assembly", "PAUSED", "pause(): operator", expected="IDLE")
 
 
-def unpause(system: HolonSystem, order_id: str) -> None:
-    """unpause(): the order goes on; its suspended operations resume, but those on a
-    station the operator paused (they wait for the station's unpause)."""
-    holon, order = _order_holon(system, order_id)
-    paused = state_iri("sub-assembly", "PAUSED")
-    for sub in _subs(system, order):
-        if system.writer.current.get(sub) == paused:
-            system.fire(sub, "sub-assembly", "IDLE", "unpause(): operator", expected="PAUSED")
+def unpause(system: HolonSystem, assembly_id: str) -> None:
+    """unpause(): the route goes on; its suspended operation resumes, but one on a station
+    the operator paused (it waits for the station's unpause)."""
+    holon, assembly = _order_holon(system, assembly_id)
+    sub = _sub_holon(system, assembly)
+    if system.writer.current.get(sub) == state_iri("sub-assembly", "PAUSED"):
+        system.fire(sub, "sub-assembly", "IDLE", "unpause(): operator", expected="PAUSED")
     for op in list(system.world.held):
         o = system.local.ops[op]
-        if o.order == order and system.operator_holds.get(o.station_holon) != "pause":
+        if o.assembly == assembly and system.operator_holds.get(o.station_holon) != "pause":
             _release_operation(system, op, f"unpause(): {o.id}")
     _fire_command(system, "order", holon, "unpause")
 
@@ -236,18 +270,18 @@ def _release_operation(system: HolonSystem, op: str, cause: str) -> None:
     system.world.release(op)
 
 
-def replan(system: HolonSystem, order_id: str) -> None:
-    """replan(): the order waits for an updated schedule (IN_REPLAN); running operations
-    finish, nothing new starts."""
-    holon, _ = _order_holon(system, order_id)
+def replan(system: HolonSystem, assembly_id: str) -> None:
+    """replan(): the order holon of assembly `assembly_id` waits for an updated schedule
+    (IN_REPLAN); its running operation finishes, nothing new starts on its route."""
+    holon, _ = _order_holon(system, assembly_id)
     _fire_command(system, "order", holon, "replan")
 
 
-def update_schedule(system: HolonSystem, order_id: str) -> None:
-    """update_schedule(): the order has its schedule again (PLANNED) and resumes. The
-    holons read their part of the plan in force from the plan graph as they go, so this
-    re-sends nothing: a reorganisation replaces that graph first."""
-    holon, _ = _order_holon(system, order_id)
+def update_schedule(system: HolonSystem, assembly_id: str) -> None:
+    """update_schedule(): the order holon of assembly `assembly_id` has its schedule again
+    (PLANNED) and resumes. The holons read their part of the plan in force from the plan
+    graph as they go, so this re-sends nothing: a reorganisation replaces that graph first."""
+    holon, _ = _order_holon(system, assembly_id)
     _fire_command(system, "order", holon, "update_schedule")
 
 

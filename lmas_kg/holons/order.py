@@ -1,9 +1,11 @@
-"""Order holon (figures 36a, 40, 45): drives the execution of its operations.
+"""Order holon (figures 36a, 40, 45): drives the execution of its assembly's operations, one
+holon per assembly (its individual order route, thesis 7.1.5; a customer order has as many
+as it has assemblies, `hms.order_holons`).
 
 An operation starts only when `order_ready_operations.rq` says so: its station IDLE, its
 sub-assembly in place, its parts in place, never before the planned start (SA12). The
 holon re-asks whenever something that condition watches changes: the planned start is
-reached, a station becomes IDLE, a sub-assembly arrives, the order is unpaused.
+reached, a station becomes IDLE, a sub-assembly arrives, the order holon is unpaused.
 """
 
 from __future__ import annotations
@@ -88,7 +90,6 @@ def finish_operation(system: HolonSystem, op_iri: str) -> None:
             part.assemble(system, holon, op.id)
     if system.ask("assembly_done", assembly=iri(op.assembly)):
         system.fire(op.sub_holon, "sub-assembly", "ASSEMBLED", f"assemble(): {op.id} was the last")
-    if system.ask("order_done", order=iri(op.order)):
         system.fire(op.order_holon, "order", "DONE", f"all operations done ({op.id} last)")
     try_start(system, next_unstarted(system, system.local.assembly_ops[op.assembly]))
 
@@ -115,10 +116,9 @@ def register(system: HolonSystem) -> None:
             (e.to_state == ORDER_IN_PROCESS and e.from_state != ORDER_PLANNED)
             or e.to_state == ORDER_PLANNED
         ):
-            order = local.order_of_holon.get(e.holon)
-            if order is not None:
-                for a in local.order_assemblies.get(order, []):
-                    try_start(system, next_unstarted(system, local.assembly_ops[a]))
+            assembly = local.assembly_of_holon.get(e.holon)
+            if assembly is not None:
+                try_start(system, next_unstarted(system, local.assembly_ops[assembly]))
 
     system.subscribe(PlannedTimeReached, planned)
     system.subscribe(StateChanged, changed)

@@ -93,8 +93,9 @@ def register(system: HolonSystem) -> None:
         if e.kind == "sub-assembly" and e.to_state == SUB_IDLE and e.from_state == SUB_PAUSED:
             next_of(local.sub_of_holon[e.holon])
         elif e.kind == "order" and e.to_state in (ORDER_PLANNED, ORDER_IN_PROCESS):
-            for a in local.order_assemblies.get(local.order_of_holon.get(e.holon, ""), []):
-                next_of(local.ops[local.assembly_ops[a][0]].sub)
+            assembly = local.assembly_of_holon.get(e.holon)
+            if assembly is not None:
+                next_of(local.ops[local.assembly_ops[assembly][0]].sub)
 
     system.subscribe(PlannedTimeReached, planned)
     system.subscribe(ProcessingDone, processed)

@@ -343,8 +343,14 @@ class CustomerOrder:
     latest_finish_s: float | None = None
     priority: int | None = None
     extra: Json = field(default_factory=dict)
+    # assemblies (`AH-<n>`) of the order cancelled before they began: no longer planned,
+    # still counted in the numbering (docs/execution.md, "Cancelling and changing orders")
+    cancelled_assemblies: tuple[str, ...] = ()
 
-    KEYS = frozenset({"id", "customer", "items", "earliest_start_s", "latest_finish_s", "priority"})
+    KEYS = frozenset(
+        {"id", "customer", "items", "earliest_start_s", "latest_finish_s", "priority",
+         "cancelled_assemblies"}
+    )  # fmt: skip
 
     @classmethod
     def from_json(cls, obj: Json) -> CustomerOrder:
@@ -357,6 +363,7 @@ class CustomerOrder:
             latest_finish_s=None if lf is None else float(lf),
             priority=obj.get("priority"),
             extra=_extra(obj, cls.KEYS),
+            cancelled_assemblies=tuple(obj.get("cancelled_assemblies", ())),
         )
 
     def to_json(self) -> Json:
@@ -369,6 +376,8 @@ class CustomerOrder:
             out["latest_finish_s"] = self.latest_finish_s
         if self.priority is not None:
             out["priority"] = self.priority
+        if self.cancelled_assemblies:
+            out["cancelled_assemblies"] = list(self.cancelled_assemblies)
         return out | self.extra
 
 
@@ -491,12 +500,16 @@ class Case:
         return next(e for e in self.equipment_types if e.id == type_id)
 
     def assemblies(self) -> list[AssemblyInstance]:
-        """The assembly instances the orders create, named `AH-<n>` in order of appearance."""
+        """The assembly instances the orders create, named `AH-<n>` in order of appearance;
+        an order's cancelled assemblies are left out but keep their numbers."""
         out: list[AssemblyInstance] = []
+        n = 0
         for order in self.orders.orders:
             for item in order.items:
                 for _ in range(item.quantity):
-                    out.append(AssemblyInstance(f"AH-{len(out)}", item.assembly_type, order.id))
+                    if f"AH-{n}" not in order.cancelled_assemblies:
+                        out.append(AssemblyInstance(f"AH-{n}", item.assembly_type, order.id))
+                    n += 1
         return out
 
 

@@ -377,10 +377,28 @@ def _equipment_units(c: _Checker, content: Any) -> None:
     c.unique_ids(ids, "equipment unit")
 
 
+def _cancelled_assemblies(
+    c: _Checker, obj: dict[str, Any], path: Path, what: str, own: range
+) -> None:
+    """`cancelled_assemblies` lists assemblies of this order (`AH-<n>`, n in `own`)."""
+    if not c.field(obj, "cancelled_assemblies", "list", path, what, required=False):
+        return
+    names = {f"AH-{n}" for n in own}
+    for k, name in enumerate(obj["cancelled_assemblies"]):
+        if name not in names:
+            c.add(
+                (*path, "cancelled_assemblies", k),
+                "cancelled-assembly-of-order",
+                f"{name!r} in 'cancelled_assemblies' of {what} is not one of its assemblies "
+                f"({', '.join(sorted(names)) or 'none'}).",
+            )
+
+
 def _customer_orders(c: _Checker, content: Any) -> None:
     if not c.is_type(content, "object", (), "The file"):
         return
     ids: list[tuple[str, Path]] = []
+    numbered = 0  # assemblies numbered so far (AH-<n>, over the orders in file order)
     if c.field(content, "orders", "list", (), "the customer order file", required=True):
         for i, obj in enumerate(content["orders"]):
             path: Path = ("orders", i)
@@ -393,6 +411,7 @@ def _customer_orders(c: _Checker, content: Any) -> None:
             c.field(obj, "earliest_start_s", "number", path, what, required=False)
             c.field(obj, "latest_finish_s", "number", path, what, required=False)
             c.field(obj, "priority", "int", path, what, required=False)
+            first = numbered
             if c.field(obj, "items", "list", path, what, required=True):
                 c.nonempty(obj, "items", path, what, "an order must ask for at least one assembly")
                 for j, item in enumerate(obj["items"]):
@@ -400,7 +419,9 @@ def _customer_orders(c: _Checker, content: Any) -> None:
                     item_what = f"item {j} of {what}"
                     if c.is_type(item, "object", ipath, item_what):
                         c.field(item, "assembly_type", "str", ipath, item_what, required=True)
-                        c.field(item, "quantity", "int", ipath, item_what, required=True)
+                        if c.field(item, "quantity", "int", ipath, item_what, required=True):
+                            numbered += max(item["quantity"], 0)
+            _cancelled_assemblies(c, obj, path, what, range(first, numbered))
     if c.field(content, "optimization", "object", (), "the customer order file", required=False):
         opt = content["optimization"]
         path = ("optimization",)

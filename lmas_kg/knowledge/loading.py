@@ -7,8 +7,11 @@ is accepted is written in one transaction.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import hashlib
 import re
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -17,13 +20,18 @@ import pyoxigraph as ox
 
 from lmas_kg.knowledge import json_shape, mapping
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.case import ORDERS_FILE, AssemblyInstance, Case, Orders
+from lmas_kg.knowledge.case import ORDERS_FILE, AssemblyInstance, Case, EquipmentUnit, Orders
 from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.store import KnowledgeStore
-from lmas_kg.knowledge.validation import check_case, check_case_dir
+from lmas_kg.knowledge.validation import (
+    ORDER_POINTER,
+    check_added_orders,
+    check_case,
+    check_case_dir,
+)
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 
-_ORDER_POINTER = re.compile(r"^/orders/(\d+)(/.*)?$")
+EQUIPMENT_FILE = "assembly_equipment.json"
 
 
 def load_case(store: KnowledgeStore, case: Path | str | Mapping[str, Any] | Case) -> Case:
@@ -42,9 +50,30 @@ def load_case(store: KnowledgeStore, case: Path | str | Mapping[str, Any] | Case
 
 
 def read_case(store: KnowledgeStore, *, name: str = "case") -> Case:
-    """The case the knowledge graph holds (`LookupError` when none is loaded)."""
+    """The case the knowledge graph holds (`LookupError` when none is loaded).
+
+    Memoised by the graph's content (a digest of its N-Triples, a fifth of the cost of
+    reading it): the service reads the case on every order, command and view while the
+    execution writes elsewhere. A `Case` is immutable, so one object serves every caller."""
+    text = store.dump_graph(ns.KNOWLEDGE_GRAPH, ox.RdfFormat.N_TRIPLES)
+    key = (hashlib.blake2b(text, digest_size=16).digest(), name)
+    with _READ_LOCK:
+        case = _READ.get(key)
+        if case is not None:
+            _READ.move_to_end(key)
+            return case
     graph = ox.NamedNode(ns.KNOWLEDGE_GRAPH)
-    return mapping.read_graph(lambda text: store.raw_query(text, default_graph=graph), name)
+    case = mapping.read_graph(lambda q: store.raw_query(q, default_graph=graph), name)
+    with _READ_LOCK:
+        _READ[key] = case
+        while len(_READ) > _READ_KEPT:
+            _READ.popitem(last=False)
+    return case
+
+
+_READ: collections.OrderedDict[tuple[bytes, str], Case] = collections.OrderedDict()
+_READ_KEPT = 8  # cases remembered (a test process loads many)
+_READ_LOCK = threading.Lock()
 
 
 def export_case(store: KnowledgeStore, out_dir: Path | str) -> Case:
@@ -99,8 +128,8 @@ def submit_orders(store: KnowledgeStore, customer_order: Any) -> list[AssemblyIn
                 stored.orders.extra | new.extra,
             ),
         )
-        outcome = check_case(merged.to_json_files(), source=stored.name)
-        violations += [_relative_to_new(v, n_stored, fresh) for v in outcome.violations]
+        added = check_added_orders(merged, n_stored)  # the stored case is valid already
+        violations += [_relative_to_new(v, n_stored, fresh) for v in added]
         if violations:
             raise InvalidInput(violations)
 
@@ -122,10 +151,52 @@ def submit_orders(store: KnowledgeStore, customer_order: Any) -> list[AssemblyIn
     return created
 
 
+def add_equipment_unit(store: KnowledgeStore, entry: Any) -> tuple[Case, EquipmentUnit]:
+    """Add one unit, an assembly_equipment.json entry, to the stored case: checked as the
+    file is (its JSON shape, then the SHACL shapes over the case with the unit appended),
+    every violation told at the entry's own pointer (`/location`). Returns the case with
+    the unit and the unit; raises `InvalidInput` (storing nothing) when it is malformed,
+    names an unknown type or a cell off the floor, or reuses a stored unit's id."""
+    violations = json_shape.check_file(EQUIPMENT_FILE, [entry])
+    if violations:
+        raise InvalidInput([_entry_relative(v, 0) for v in violations])
+    unit = EquipmentUnit.from_json(entry)
+    with store.write_lock:
+        try:
+            stored = read_case(store)
+        except LookupError:
+            raise InvalidInput(
+                [Violation(EQUIPMENT_FILE, "/", "case-loaded", "No case is loaded to add to.")]
+            ) from None
+        if any(u.id == unit.id for u in stored.equipment):
+            message = f"A unit {unit.id!r} is already stored; give the new unit another id."
+            raise InvalidInput([Violation(EQUIPMENT_FILE, "/id", "id-unique", message)])
+        merged = dataclasses.replace(stored, equipment=(*stored.equipment, unit))
+        outcome = check_case(merged.to_json_files(), source=stored.name)
+        if outcome.violations:
+            n = len(stored.equipment)
+            raise InvalidInput([_entry_relative(v, n) for v in outcome.violations])
+        triples = mapping.equipment_unit_triples(stored, unit)
+        graph = f"<{ns.KNOWLEDGE_GRAPH}>"
+        store.update(f"INSERT DATA {{ GRAPH {graph} {{ {_ntriples(triples)} }} }}")
+    return merged, unit
+
+
+def _entry_relative(v: Violation, index: int) -> Violation:
+    """A violation at `/<index>/...` of assembly_equipment.json told at the entry's own
+    pointer (`/...`, `/` for the entry as a whole)."""
+    prefix = f"/{index}"
+    if v.file != EQUIPMENT_FILE or not (
+        v.location == prefix or v.location.startswith(prefix + "/")
+    ):
+        return v
+    return dataclasses.replace(v, location=v.location[len(prefix) :] or "/")
+
+
 def _relative_to_new(v: Violation, n_stored: int, fresh: list[int]) -> Violation:
     """A merged-case violation told in terms of the submitted file's order positions
     (`fresh[k]` is the submitted position of the k-th order appended to the stored ones)."""
-    match = _ORDER_POINTER.match(v.location)
+    match = ORDER_POINTER.match(v.location)
     if v.file != ORDERS_FILE or match is None or int(match.group(1)) < n_stored:
         return v
     where = f"/orders/{fresh[int(match.group(1)) - n_stored]}{match.group(2) or ''}"

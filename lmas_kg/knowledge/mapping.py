@@ -221,9 +221,27 @@ def orders_to_triples(
 ) -> tuple[list[ox.Triple], list[AssemblyInstance]]:
     """The triples of orders added to a stored case, numbering their assemblies from
     `AH-<first_assembly>`; also the assemblies they create."""
+    mapped, created = map_orders(case, orders, first_order_index, first_assembly)
+    return mapped.triples, created
+
+
+def map_orders(
+    case: Case, orders: Iterable[CustomerOrder], first_order_index: int, first_assembly: int = 0
+) -> tuple[MappedCase, list[AssemblyInstance]]:
+    """`orders_to_triples` with where each node and value came from (`/orders/<i>` is the
+    i-th of `orders`)."""
     b = _Builder()
     created = _orders(b, case, tuple(orders), first_order_index, first_assembly)
-    return b.out.triples, created
+    return b.out, created
+
+
+def equipment_unit_triples(case: Case, unit: EquipmentUnit) -> list[ox.Triple]:
+    """The triples of one equipment unit added to a stored case (its cell's too)."""
+    b = _Builder()
+    sf = node(SHOP_FLOOR, case.shop_floor.id)
+    transporter = case.equipment_type(unit.equipment_type).is_transporter
+    _equipment_unit(b, unit, len(case.equipment), sf, transporter)
+    return b.out.triples
 
 
 def optimization_triples(orders: Orders) -> list[ox.Triple]:
@@ -445,6 +463,10 @@ def _orders(
             created.extend(
                 _order_item(b, s, order.id, item, i, j, types, first_assembly + len(created))
             )
+        for k, name in enumerate(order.cancelled_assemblies):
+            where = (file, "orders", i, "cancelled_assemblies", k)
+            b.value(s, ox.NamedNode(ns.HOL + "cancelledAssembly"), node(ASSEMBLY, name), *where,
+                    multi=True)  # fmt: skip
     return created
 
 
@@ -671,6 +693,9 @@ def read_graph(run: Any, name: str) -> Case:
         items[r["order"]].append(
             (r["index"], OrderItem(r["assemblyType"], r["quantity"], _extra(r["extra"])))
         )
+    cancelled: dict[str, list[str]] = defaultdict(list)
+    for r in _rows(run, "cancelled_assemblies"):
+        cancelled[r["order"]].append(r["assembly"])
     order_rows = sorted(_rows(run, "orders"), key=lambda r: r["index"])
     orders = [
         CustomerOrder(
@@ -681,6 +706,7 @@ def read_graph(run: Any, name: str) -> Case:
             latest_finish_s=r["latestFinish"],
             priority=r["priority"],
             extra=_extra(r["extra"]),
+            cancelled_assemblies=tuple(sorted(cancelled[r["id"]], key=natural_key)),
         )
         for r in order_rows
     ]

@@ -14,10 +14,12 @@ Oxigraph. Each SHACL result is told back as a file, a JSON pointer, the shape's 
 
 from __future__ import annotations
 
+import json
 import re
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
@@ -27,9 +29,9 @@ import pyshacl
 import rdflib
 from rdflib.namespace import DCTERMS, RDF, RDFS, SH
 
-from lmas_kg.knowledge import json_shape
+from lmas_kg.knowledge import json_shape, mapping
 from lmas_kg.knowledge import namespaces as ns
-from lmas_kg.knowledge.case import FILES, Case
+from lmas_kg.knowledge.case import FILES, ORDERS_FILE, Case
 from lmas_kg.knowledge.mapping import MappedCase, map_case
 from lmas_kg.knowledge.resources import knowledge_dir
 from lmas_kg.knowledge.violations import Violation
@@ -37,6 +39,7 @@ from lmas_kg.knowledge.violations import Violation
 #: Rules whose violation belongs to a file as a whole rather than to the focus node.
 _RULE_FILES = {"transporter-present": "assembly_equipment.json"}
 
+ORDER_POINTER = re.compile(r"^/orders/(\d+)(/.*)?$")  # an order's place in customer_order.json
 _ID_IRI = re.compile(re.escape(ns.ID) + r"([a-z-]+)/([^\s,;:)\]]+)")
 
 
@@ -116,6 +119,66 @@ def check_case(files: Mapping[str, Any], *, source: str = "case") -> Outcome:
     return Outcome(violations, case if not violations else None, mapped)
 
 
+def check_added_orders(merged: Case, n_stored: int) -> list[Violation]:
+    """The violations of `merged` (a stored, valid case with orders appended after its
+    first `n_stored`) that the appended orders can cause, with the pointers
+    `check_case(merged)` would give; each appended order already passed its JSON shape.
+
+    Only what orders can break is checked: the shapes of `order_shapes_graph` over the
+    case with just the appended orders (the rest of the case maps to the same triples as
+    when it was stored, memoised per content). The stored orders passed these shapes when
+    they were stored, and no shape relates one order to another: ids are unique by
+    `submit_orders`'s own check."""
+    base, data = _mapped_without_orders(merged)
+    added, _ = mapping.map_orders(merged, merged.orders.orders[n_stored:], n_stored)
+    located = mapping.MappedCase(
+        base.triples + added.triples,
+        {**base.locations, **_shifted(added.locations, n_stored)},
+        base.cell_references,
+    )
+    with _BASE_LOCK:  # the memoised store holds the appended orders while the shapes run
+        quads = [ox.Quad(t.subject, t.predicate, t.object) for t in added.triples]
+        quads = [q for q in quads if q not in data]
+        data.extend(quads)
+        try:
+            return _run_shapes(order_shapes_graph(), located, data)
+        finally:
+            for q in quads:
+                data.remove(q)
+
+
+def _shifted(
+    locations: dict[tuple[str, ...], tuple[str, str]], n: int
+) -> dict[tuple[str, ...], tuple[str, str]]:
+    """`/orders/<i>...` pointers as `/orders/<n + i>...` (the appended orders' places)."""
+    out = {}
+    for key, (file, where) in locations.items():
+        match = ORDER_POINTER.match(where)
+        if file == ORDERS_FILE and match is not None:
+            where = f"/orders/{int(match.group(1)) + n}{match.group(2) or ''}"
+        out[key] = (file, where)
+    return out
+
+
+def _mapped_without_orders(case: Case) -> tuple[mapping.MappedCase, ox.Store]:
+    files = case.to_json_files()
+    orders = {**files[ORDERS_FILE], "orders": []}
+    key = json.dumps({**files, ORDERS_FILE: orders}, sort_keys=True)
+    return _map_without_orders(key)
+
+
+@lru_cache(maxsize=4)
+def _map_without_orders(key: str) -> tuple[mapping.MappedCase, ox.Store]:
+    """The mapped case of `key` (the JSON of a case's files without its orders) and its
+    data store for the shapes."""
+    files = json.loads(key)
+    mapped = mapping.map_case(Case.from_json_files(files, name="case"))
+    return mapped, data_store(mapped.triples)
+
+
+_BASE_LOCK = threading.Lock()
+
+
 # -- SHACL ---------------------------------------------------------------------------
 
 
@@ -180,11 +243,61 @@ def data_store(triples: list[ox.Triple]) -> ox.Store:
     return store
 
 
+@cache
+def order_shapes_graph() -> rdflib.Graph:
+    """The shapes adding an order can break: those aimed at orders, order items or the
+    optimization settings (with only those targets), and those whose SPARQL asks whether
+    anything is ordered (`transporter-present`); with everything they refer to (their
+    constraints, property shapes, prefix declarations)."""
+    shapes = shapes_graph()
+    ordered = {rdflib.URIRef(ns.FLERMO + c) for c in _ORDER_CLASSES}
+    asking = {_owner(shapes, q) for q in shapes.objects(None, SH.select) if _ORDER_ITEM in str(q)}
+
+    def aimed_at_orders(shape: rdflib.term.Node, target: rdflib.term.Node, aim: object) -> bool:
+        return shape in asking or (target == SH.targetClass and aim in ordered)
+
+    kept = {s for t in _TARGETS for s, _, aim in shapes.triples((None, t, None))
+            if aimed_at_orders(s, t, aim)}  # fmt: skip
+    graph = rdflib.Graph()
+    todo, seen = list(kept), set()
+    while todo:
+        node = todo.pop()
+        if node in seen:
+            continue
+        seen.add(node)
+        for s, p, o in shapes.triples((node, None, None)):
+            if p in _TARGETS and not aimed_at_orders(s, p, o):
+                continue
+            graph.add((s, p, o))
+            if (o, None, None) in shapes:
+                todo.append(o)
+    return graph
+
+
+_TARGETS = (SH.targetClass, SH.targetSubjectsOf, SH.targetObjectsOf, SH.targetNode)
+
+
+_ORDER_CLASSES = ("CustomerOrder", "OrderItem", "OptimizationSettings")
+_ORDER_ITEM = "flermo:OrderItem"
+
+
+def _owner(shapes: rdflib.Graph, select: rdflib.term.Node) -> rdflib.term.Node | None:
+    """The node shape a `sh:select` belongs to (through its `sh:sparql` constraint)."""
+    constraint = shapes.value(None, SH.select, select)
+    return shapes.value(None, SH.sparql, constraint)
+
+
 def shacl_violations(mapped: MappedCase) -> list[Violation]:
     """Run the shapes over a mapped case and tell each result in terms of the files."""
-    shapes = shapes_graph()
+    return _run_shapes(shapes_graph(), mapped)
+
+
+def _run_shapes(
+    shapes: rdflib.Graph, mapped: MappedCase, data: ox.Store | None = None
+) -> list[Violation]:
+    """The shapes over `data` (default: a store of the mapped case), told as violations."""
     conforms, report, _ = pyshacl.validate(
-        data_store(mapped.triples),  # type: ignore[arg-type]  # pyshacl takes Oxigraph, untyped
+        data if data is not None else data_store(mapped.triples),  # type: ignore[arg-type]  # pyshacl takes Oxigraph, untyped
         shacl_graph=shapes,
         inference="none",
         inplace=True,

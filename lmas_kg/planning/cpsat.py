@@ -203,8 +203,9 @@ def _improves(problem: PlanningProblem, a: Schedule, b: Schedule) -> bool:
 
 def _horizon(problem: PlanningProblem, hint: Solution) -> int:
     """The CP models' horizon: the hint's makespan (nothing longer can be better); under
-    `weighted_tardiness` twice that, so that a plan less tardy but longer stays open."""
-    if problem.objective == MAKESPAN:
+    `weighted_tardiness` or with a stability weight twice that, so that a plan less tardy
+    or calmer but longer stays open."""
+    if problem.minimises_makespan:
         return hint.makespan
     return 2 * hint.makespan
 
@@ -265,7 +266,7 @@ def exact_search(
             best, best_sched = res.solution, sched
     bound = 0
     # the model's bound bounds the makespan only when the makespan is what it minimised
-    if exact_in_ticks(inst) and inst.problem.objective == MAKESPAN:
+    if exact_in_ticks(inst) and inst.problem.minimises_makespan:
         if res.status == "OPTIMAL":
             bound = ticks(_ms(best_sched), up=False)
         elif res.status == "FEASIBLE":

@@ -7,7 +7,10 @@ operations; ties are broken by the makespan (lexicographic). An order without
 
 The engines compare plans with `solution_key` (ticks) and `schedule_key` (seconds): the
 makespan alone under `makespan` (so that path compares exactly as before), (weighted
-tardiness, makespan) under `weighted_tardiness`.
+tardiness, makespan) under `weighted_tardiness`. A live re-plan with a stability weight
+adds `weight x changes` to the makespan figure: `changes` counts the operations of the
+plan in force (`PlanningState.reference`) on another cell or starting more than
+`CHANGE_SHIFT_S` away.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, TypeVar
 
+from lmas_kg.planning.geometry import as_cell
 from lmas_kg.planning.problem import PlanningProblem, ticks
 from lmas_kg.planning.schedule import OrderOutcome, Schedule
 
@@ -25,6 +29,7 @@ MAKESPAN = "makespan"
 WEIGHTED_TARDINESS = "weighted_tardiness"
 OBJECTIVES = (MAKESPAN, WEIGHTED_TARDINESS)
 DEFAULT_PRIORITY = 1
+CHANGE_SHIFT_S = 60.0  # a start moved by more than this is a change (planners: "nervous")
 N = TypeVar("N", int, float)
 
 
@@ -59,23 +64,56 @@ def schedule_key(problem: PlanningProblem, schedule: Schedule) -> tuple[float, .
     """What a realised plan is judged by (smaller is better)."""
     ms = schedule.makespan_s
     assert ms is not None, "a search result's schedule holds every operation"
+    if problem.weighs_changes:
+        ms += problem.state.stability_weight_s * changes(problem, schedule)
     if problem.objective == MAKESPAN:
         return (ms,)
     done = completion_by_order((o.order, o.end_s) for o in schedule.operations)
     return (round(weighted_tardiness_s(problem, done), 6), ms)
 
 
+def changes(problem: PlanningProblem, schedule: Schedule) -> int:
+    """How many operations of the plan in force `schedule` moves (see module doc)."""
+    cell_of = {s.id: as_cell(s.cell) for s in schedule.stations}
+    ops = {o.id: o for o in schedule.operations}
+    return sum(
+        1
+        for op_id, (start, cell) in problem.state.reference.items()
+        if op_id in ops
+        and (
+            cell_of.get(ops[op_id].station) != cell
+            or abs(ops[op_id].start_s - start) > CHANGE_SHIFT_S
+        )
+    )
+
+
 def solution_key(inst: Instance, sol: Solution) -> tuple[int, ...]:
     """What a plan in ticks is judged by (smaller is better)."""
     prob = inst.problem
+    makespan = sol.makespan
+    if prob.weighs_changes:
+        makespan += ticks(prob.state.stability_weight_s) * solution_changes(inst, sol)
     if prob.objective == MAKESPAN:
-        return (sol.makespan,)
+        return (makespan,)
     total = 0
     for order, end in completion_ticks(inst, sol).items():
         due = due_s(prob, order)
         if due is not None:
             total += weight(prob, order) * max(0, end - ticks(due, up=False))
-    return (total, sol.makespan)
+    return (total, makespan)
+
+
+def solution_changes(inst: Instance, sol: Solution) -> int:
+    """`changes` for a plan in ticks."""
+    shift = ticks(CHANGE_SHIFT_S, up=False)
+    moved = 0
+    for op_id, (start, cell) in inst.problem.state.reference.items():
+        i = sol.op_station.get(op_id)
+        if i is None:
+            continue
+        far = abs(sol.op_start[op_id] - ticks(start, up=False)) > shift
+        moved += int(far or sol.stations[i].cell != cell)
+    return moved
 
 
 def completion_ticks(inst: Instance, sol: Solution) -> dict[str, int]:

@@ -211,6 +211,10 @@ class PlanningState:
       sends them on from there).
     - `station_ids`: the ids of every station of the plan the state comes from; a new
       station never takes one (their holons have a history, even when not kept).
+    - `reference` and `stability_weight_s`: the plan in force's not yet started operations
+      (planned start, cell); each one the new plan moves (another cell, or a start more
+      than `objective.CHANGE_SHIFT_S` away) costs `stability_weight_s` seconds of makespan
+      (0: changes are free). A live re-plan's way to trade makespan for a calmer plan.
     """
 
     now_s: float = 0.0
@@ -221,6 +225,8 @@ class PlanningState:
     history: Schedule | None = None
     stranded: dict[str, tuple[Cell, float, str]] = field(default_factory=dict)
     station_ids: frozenset[str] = frozenset()
+    reference: dict[str, tuple[float, Cell]] = field(default_factory=dict)
+    stability_weight_s: float = 0.0
 
     @property
     def is_empty(self) -> bool:
@@ -408,6 +414,16 @@ class PlanningProblem:
     unit_types_all: dict[str, str] = field(default_factory=dict)  # every unit id -> type
     order_priority: dict[str, int] = field(default_factory=dict)  # order -> priority, if given
     objective: str = "makespan"  # makespan | weighted_tardiness (planning/objective.py)
+
+    @property
+    def weighs_changes(self) -> bool:
+        """Does a change of the plan in force cost (`PlanningState.stability_weight_s`)?"""
+        return self.state.stability_weight_s > 0 and bool(self.state.reference)
+
+    @property
+    def minimises_makespan(self) -> bool:
+        """Is the makespan alone what the engines minimise (so their bounds bound it)?"""
+        return self.objective == "makespan" and not self.weighs_changes
 
     # ------------------------------------------------------------------ building
     @classmethod

@@ -61,9 +61,12 @@ def plan(
     progress: ProgressCallback | None = None,
     seed: int = 0,
     objective: str | None = None,
+    bounds: bool = True,
 ) -> Schedule:
     """Plan `case` (from `state`, default from scratch) within `time_limit_s` seconds, for
-    `objective` (default: the case's `optimization.objective`)."""
+    `objective` (default: the case's `optimization.objective`). Without `bounds` no lower
+    bound is computed (a live re-plan's time is the factory's: `lower_bound_s`, `gap` and
+    `objective_bound` are then null, and the status at best `feasible`)."""
     t0 = time.monotonic()
     tracker = ProgressTracker(progress)
     solver = {"name": SOLVER_NAME, "version": cpsat.solver_version()}
@@ -86,6 +89,9 @@ def plan(
     found: dict[str, tuple[float, dict[str, float]]] = {}  # "bounds": (value, sources)
 
     def bounds_now() -> None:
+        if not bounds:
+            found["bounds"] = (0.0, {})
+            return
         lb_, sources_ = lower_bound_s(
             problem,
             time_limit_s=max(1.0, min(15.0, 0.2 * time_limit_s)),
@@ -133,6 +139,10 @@ def plan(
     sched.status = "optimal" if gap <= 1e-9 and proven else "feasible"
     sched.lower_bound_s = round(lb, 3)
     sched.gap = round(gap, 6)
+    if not sources:  # planned without bounds: nothing is known below the plan
+        sched.lower_bound_s = sched.gap = None
+        if problem.objective == goal.MAKESPAN:
+            sched.objective_bound = None
     sched.solve_time_s = elapsed
     sched.solver = solver
     sched.extra = {
@@ -159,7 +169,7 @@ def _report_objective(problem: PlanningProblem, sched: Schedule, makespan_lb_s: 
     if problem.objective == goal.MAKESPAN:
         sched.objective_value = sched.makespan_s
         sched.objective_bound = round(makespan_lb_s, 3)
-        return True
+        return not problem.weighs_changes  # a calmer plan may be longer on purpose
     value = goal.schedule_key(problem, sched)[0]
     bound = min(value, goal.tardiness_lower_bound_s(problem, cpsat.earliest_completions_s(problem)))
     sched.objective_value = round(value, 3)

@@ -613,10 +613,37 @@ class PlanningModel:
         self.makespan = m.new_int_var(lb, self.H, "makespan")
         for o in prob.operations:
             m.add(self.makespan >= self.end[o.id])
+        cost: cp_model.LinearExprT = self.makespan
+        if prob.weighs_changes:
+            cost = cp_model.LinearExpr.sum(
+                [self.makespan, ticks(prob.state.stability_weight_s) * self._changes()]
+            )
         if prob.objective == objective.MAKESPAN:
-            m.minimize(self.makespan)
+            m.minimize(cost)
             return
-        m.minimize((self.H + 1) * self._weighted_tardiness() + self.makespan)
+        # W above any value of `cost`: lexicographic (tardiness first)
+        w = self.H + 1
+        if prob.weighs_changes:
+            w += ticks(prob.state.stability_weight_s) * len(prob.state.reference)
+        m.minimize(cp_model.LinearExpr.sum([w * self._weighted_tardiness(), cost]))
+
+    def _changes(self) -> cp_model.LinearExpr:
+        """Σ over the plan in force's open operations of `moved_i`: unless moved, the
+        operation keeps its cell and starts within `CHANGE_SHIFT_S` of its planned start."""
+        m, prob = self.m, self.inst.problem
+        shift = ticks(objective.CHANGE_SHIFT_S, up=False)
+        moved: list[cp_model.IntVar] = []
+        for op_id, (start, cell) in prob.state.reference.items():
+            if op_id in prob.frozen or op_id not in self.start:
+                continue
+            b = m.new_bool_var(f"moved_{op_id}")
+            ref = ticks(start, up=False)
+            m.add(self.start[op_id] >= ref - shift).only_enforce_if(~b)
+            m.add(self.start[op_id] <= ref + shift).only_enforce_if(~b)
+            m.add(self.op_row[op_id] == cell[0]).only_enforce_if(~b)
+            m.add(self.op_col[op_id] == cell[1]).only_enforce_if(~b)
+            moved.append(b)
+        return cp_model.LinearExpr.sum(moved)
 
     def _weighted_tardiness(self) -> cp_model.LinearExpr:
         """Σ_o w_o T_o in ticks over the orders with a due date and a positive weight."""
@@ -760,7 +787,7 @@ class PlanningModel:
     def _reported(self) -> cp_model.IntVar | None:
         """What progress reports show: the objective itself (None) when it is the makespan,
         else the makespan variable (a weighted sum is no time)."""
-        return self.makespan if self.tardiness else None
+        return None if self.inst.problem.minimises_makespan else self.makespan
 
     def extract(self, solver: cp_model.CpSolver) -> Solution:
         """The plan in ticks that the solver's solution describes."""

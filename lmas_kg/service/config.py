@@ -16,10 +16,18 @@ class ServiceConfig:
     plan_time_limit_s: float = 30.0  # the most a planning job may take (the case may ask less)
     plan_threads: int = 2
     default_speed: float = 60.0  # simulated seconds per wall second for a paced start
-    # orders arriving during a run: planned "replan" or "append" (live_replan.py; an
-    # order's optimization.live chooses otherwise), a run stepped as fast as possible
-    # charged live_charge_factor x the planning wall time
+    # orders arriving during a run: planned "replan", "insert", "append" or "auto"
+    # (live_replan.py; an order's optimization.live chooses otherwise) within
+    # live_time_limit_s (or the case's time limit, if less), a run stepped as fast as
+    # possible charged live_charge_factor x the planning wall time
     live_mode: str = "replan"
+    live_time_limit_s: float = 3.0
     live_charge_factor: float = 1.0
     examples_dir: Path = EXAMPLES_DIR
     sparql: EndpointConfig = field(default_factory=EndpointConfig)
+
+    def __post_init__(self) -> None:
+        from lmas_kg.service.live_replan import LIVE_MODES
+
+        if self.live_mode not in LIVE_MODES:
+            raise ValueError(f"live mode {self.live_mode!r} is none of {', '.join(LIVE_MODES)}")

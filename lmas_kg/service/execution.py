@@ -86,8 +86,9 @@ class ExecutionControl:
     # -- the holons' operator services (R35, R37; thesis figures 36 and 45) -----------------
 
     def holon_command(self, holon_id: str, command: str) -> dict[str, Any]:
-        """Operator service `command` on holon `holon_id`: order holons pause, unpause,
-        replan, update_schedule; station holons pause, unpause, resetup, replan,
+        """Operator service `command` on holon `holon_id`: order holons (one per assembly,
+        the command acting on that assembly's route only) pause, unpause, replan,
+        update_schedule; station holons pause, unpause, resetup, replan,
         update_schedule; equipment holons abort. Each is accepted only in a state that
         allows it (`hms.holon_allows`); otherwise a `Conflict` naming the state and the
         services allowed now, nothing changed."""

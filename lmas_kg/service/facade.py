@@ -35,13 +35,16 @@ from lmas_kg.knowledge.sparql_endpoint import SparqlEndpoint
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.service.config import ServiceConfig
+from lmas_kg.service.equipment import Equipment
 from lmas_kg.service.execution import ExecutionControl
 from lmas_kg.service.floor_view import FloorView
 from lmas_kg.service.jobs import Job, JobRegistry
 from lmas_kg.service.live_cache import LiveCache
 from lmas_kg.service.live_feed import LiveFeed
-from lmas_kg.service.live_replan import LiveReplanner
+from lmas_kg.service.live_replan import REPLAN, LiveReplanner
 from lmas_kg.service.live_simulation import Simulation
+from lmas_kg.service.order_changes import OrderChanges
+from lmas_kg.service.order_changes import changes as order_changes
 from lmas_kg.service.orders import Orders
 from lmas_kg.service.planning_history import history_in_force, history_view
 from lmas_kg.service.planning_queue import PlanningQueue
@@ -70,6 +73,18 @@ class Service:
         live = LiveReplanner(self.simulation, charge_factor=self.config.live_charge_factor)
         self._planner = PlanningQueue(store, self.config, jobs, self._knowledge, self._plans, live)
         self._orders = Orders(store, jobs, self._planner, self._knowledge, changes)
+        self._order_changes = OrderChanges(
+            store, self.config, self.simulation, self._knowledge, self._planner, self._orders,
+            changes,
+        )  # fmt: skip
+        self._equipment = Equipment(
+            store,
+            self.simulation,
+            self._knowledge,
+            self.config,
+            changes,
+            lambda: self._orders.plan_now(REPLAN),  # a changed factory: re-optimise
+        )
         self._views = Views(store, self.simulation, jobs, self._knowledge)
         self._live = LiveCache(store, self.simulation)  # the views many viewers poll
         self._execution = ExecutionControl(store, self.config, self.simulation, self._views)
@@ -121,6 +136,24 @@ class Service:
 
     def knowledge_summary(self) -> dict[str, Any]:
         return self._knowledge.summary()
+
+    # -- equipment changes (R1 update_system_knowledge, issue 14 item 6) -----------------
+
+    def equipment(self) -> dict[str, Any]:
+        """Every unit with its type, state, cell and maintenance window; every change."""
+        return self._equipment.units()
+
+    def add_equipment(self, entry: Any, *, requested_by: str) -> dict[str, Any]:
+        """Add a unit (an assembly_equipment.json entry); re-planned live during a run."""
+        return self._equipment.add(entry, requested_by=requested_by)
+
+    def start_maintenance(self, unit_id: str, body: Any, *, requested_by: str) -> dict[str, Any]:
+        """Take a unit out for a maintenance window (`from_s`, `until_s`)."""
+        return self._equipment.maintenance(unit_id, body, requested_by=requested_by)
+
+    def end_maintenance(self, unit_id: str, *, requested_by: str) -> dict[str, Any]:
+        """End a unit's maintenance window now."""
+        return self._equipment.end_maintenance(unit_id, requested_by=requested_by)
 
     # -- orders and planning jobs (R27-R29, R33) -----------------------------------------
 
@@ -195,7 +228,16 @@ class Service:
         return self._live.view("orders", self._views.orders)
 
     def order(self, order_id: str) -> dict[str, Any]:
-        return self._views.order(order_id)
+        return self._views.order(order_id) | {"changes": order_changes(self.store, order_id)}
+
+    def cancel_order(self, order_id: str, who: str = "api") -> dict[str, Any]:
+        """Cancel an order (docs/execution.md, "Cancelling and changing orders"): its
+        assemblies not begun leave the plan, the begun ones finish."""
+        return self._order_changes.cancel(order_id, who)
+
+    def update_order(self, order_id: str, fields: Any, who: str = "api") -> dict[str, Any]:
+        """Set an order's priority and/or due date (`latest_finish_s`), then re-plan."""
+        return self._order_changes.update(order_id, fields, who)
 
     # -- the execution (R35, R41; UC2) ---------------------------------------------------
 

@@ -69,9 +69,10 @@ def holon_commands(system: HolonSystem, view: dict[str, Any]) -> list[dict[str, 
 
 def holon_schedule(view: dict[str, Any], plan: Schedule | None) -> list[Activity]:
     """The planned activities of the holon's controlled thing in `plan`, by start: an
-    order's operations; a station's setup window and operations; an equipment unit's moves,
-    the operations of the stations it is planned into and (a transporter) its transports; a
-    sub-assembly's operations and transports. Other holons have none."""
+    order holon's assembly's operations (its route); a station's setup window and
+    operations; an equipment unit's moves, the operations of the stations it is planned
+    into and (a transporter) its transports; a sub-assembly's operations and transports.
+    Other holons have none."""
     activities = _ACTIVITIES.get(view["kind"])
     if plan is None or activities is None or not view["controls"]:
         return []
@@ -85,9 +86,10 @@ def _activity(
     return {"kind": kind, "id": ident, "station": station, "start_s": start, "end_s": end}
 
 
-def _order(plan: Schedule, order: str) -> Iterator[Activity]:
+def _order(plan: Schedule, assembly: str) -> Iterator[Activity]:
+    """An order holon controls one assembly: its route's operations."""
     for o in plan.operations:
-        if o.order == order:
+        if o.assembly == assembly:
             yield _activity("operation", o.id, o.station, o.start_s, o.end_s)
 
 

@@ -38,6 +38,9 @@ class Job:
     fingerprint: str | None = None
     #: what it planned, the model, the solution and the progress curve (planning_history.py)
     history: dict[str, Any] | None = None
+    #: the live mode it needs whatever the orders ask (`replan` for a changed factory or
+    #: priority: `insert` and `append` keep the running plan as it is)
+    mode: str | None = None
 
     @property
     def iri(self) -> str:

@@ -6,9 +6,14 @@ The state is the one REORGANIZATION plans from (`lmas_kg.disruption.state`): the
 force as it really went, and from a commit time `t_c` on the rest to plan. What starts
 before `t_c` keeps its plan (the frozen zone): nothing executed or running changes. Modes:
 
-- `replan`: all unstarted work after `t_c` re-optimised with the new orders;
+- `replan`: all unstarted work after `t_c` re-optimised with the new orders, optionally
+  weighing each change of the running plan (`stability_weight_s`);
+- `insert`: the running plan kept as it is, the new work placed in its gaps and on free
+  units (`lmas_kg.planning.insertion`, milliseconds);
 - `append`: the running plan kept as it is, the new assemblies planned after it, every
-  resource released at its end (the naive baseline).
+  resource released at its end (the naive baseline);
+- `auto`: `insert` and `replan` both predicted from the same state, the better by the
+  case's objective taken (`insert` on a tie: it changes nothing that was promised).
 
 Three steps, so that a paced run keeps running while the planner works: `capture` (under
 the execution's lock: the state and `t_c`), `solve` (no lock) and `commit` (under the lock:
@@ -44,22 +49,28 @@ from lmas_kg.disruption.state import (
     from_where_they_are,
     handing_on,
     shifted,
+    withheld,
 )
 from lmas_kg.holons import equipment as equipment_rules
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.violations import InvalidInput, Violation
+from lmas_kg.planning.geometry import as_cell
+from lmas_kg.planning.objective import CHANGE_SHIFT_S
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.progress import ProgressCallback
-from lmas_kg.planning.schedule import Schedule
+from lmas_kg.planning.schedule import PlannedStation, Schedule
+from lmas_kg.service.equipment_changes import withheld_units
 
 if TYPE_CHECKING:
     from lmas_kg.service.live_simulation import Simulation
     from lmas_kg.simulation.engine import Execution
 
 REPLAN = "replan"
+INSERT = "insert"
 APPEND = "append"
-LIVE_MODES = (REPLAN, APPEND)
-CHURN_SHIFT_S = 60.0  # a start moved by more than this is a change (planners: "nervous")
+AUTO = "auto"
+LIVE_MODES = (REPLAN, INSERT, APPEND, AUTO)
+CHURN_SHIFT_S = CHANGE_SHIFT_S  # a start moved by more than this is a change
 ORDERS_FILE = "customer_order.json"
 
 
@@ -69,16 +80,28 @@ def live_mode(optimization_extra: dict[str, Any], default: str) -> str:
     return mode if isinstance(mode, str) else default
 
 
+def stability_weight(optimization_extra: dict[str, Any], default: float = 0.0) -> float:
+    """The seconds of makespan a change of the running plan costs a `replan`
+    (`optimization.stability_weight_s`), else `default`."""
+    w = optimization_extra.get("stability_weight_s", default)
+    return float(w) if isinstance(w, int | float) and not isinstance(w, bool) else default
+
+
 def check_live_mode(content: Any, source: str = ORDERS_FILE) -> None:
     """`InvalidInput` naming `/optimization/live` when a customer_order.json content asks
     for a live mode there is none of."""
     opt = content.get("optimization") if isinstance(content, dict) else None
-    if not isinstance(opt, dict) or "live" not in opt:
+    if not isinstance(opt, dict):
         return
-    if opt["live"] not in LIVE_MODES:
+    if "live" in opt and opt["live"] not in LIVE_MODES:
         known = ", ".join(LIVE_MODES)
         message = f"optimization.live is one of {known}, not {opt['live']!r}."
         raise InvalidInput([Violation(source, "/optimization/live", "live-mode", message)])
+    w = opt.get("stability_weight_s", 0.0)
+    if isinstance(w, bool) or not isinstance(w, int | float) or w < 0:
+        message = f"optimization.stability_weight_s is a number of seconds >= 0, not {w!r}."
+        path = "/optimization/stability_weight_s"
+        raise InvalidInput([Violation(source, path, "stability-weight", message)])
 
 
 @dataclass(frozen=True)
@@ -120,8 +143,12 @@ class LiveOutcome:
     attempts: int = 1
 
     def to_json(self) -> dict[str, Any]:
+        live = self.raw.extra.get("live", {})
         return {
             "mode": self.mode,
+            "chosen": chosen_mode(self.mode, self.raw),
+            "predicted": live.get("predicted"),
+            "objective_value": None if self.plan is None else objective_value(self.plan),
             "now_s": round(self.now_s, 3),
             "commit_s": round(self.commit_s, 3),
             "charge_s": round(self.charge_s, 3),
@@ -130,6 +157,19 @@ class LiveOutcome:
             "makespan_s": None if self.plan is None else self.plan.makespan_s,
             "churn": self.churn,
         }
+
+
+def chosen_mode(mode: str, raw: Schedule) -> str:
+    """The mode whose answer `raw` is (under `auto`, the one `better_of` took)."""
+    chosen = raw.extra.get("live", {}).get("chosen", mode)
+    return chosen if isinstance(chosen, str) else mode
+
+
+def objective_value(plan: Schedule) -> float | None:
+    """The plan's figure under its objective: the weighted tardiness, else the makespan."""
+    if plan.objective == "makespan" or plan.objective_value is None:
+        return plan.makespan_s
+    return plan.objective_value
 
 
 def in_force(ex: Execution) -> InForce:
@@ -161,10 +201,13 @@ def plan_end_s(schedule: Schedule) -> float:
     return max(ends, default=0.0)
 
 
-def capture(ex: Execution, case: Case, mode: str, commit_s: float) -> Capture:
+def capture(
+    ex: Execution, case: Case, mode: str, commit_s: float, stability_weight_s: float = 0.0
+) -> Capture:
     """The state to plan from: the plan in force as it went up to now, frozen up to
-    `commit_s` (`append`: up to the plan's end, whatever `commit_s`). Hold the execution
-    still while this runs."""
+    `commit_s` (`append`: up to the plan's end, whatever `commit_s`); with the plan in
+    force's open operations as the reference a stability weight counts changes against.
+    Hold the execution still while this runs."""
     if mode not in LIVE_MODES:
         raise ValueError(f"unknown live mode {mode!r}")
     now = ex.now
@@ -175,6 +218,17 @@ def capture(ex: Execution, case: Case, mode: str, commit_s: float) -> Capture:
         commit = max(commit, plan_end_s(executed) + EPS_S)
     state = handing_on(PlanningState.from_schedule(case, executed, commit, current.failed))
     state = dataclasses.replace(state, station_ids=state.station_ids | current.station_ids)
+    state = withheld(state, withheld_units(ex.store, commit))  # maintenance windows
+    if stability_weight_s > 0 and mode in (REPLAN, AUTO):
+        cell_of = {s.id: as_cell(s.cell) for s in executed.stations}
+        reference = {
+            o.id: (o.start_s, cell_of[o.station])
+            for o in executed.operations
+            if o.id not in state.operations
+        }
+        state = dataclasses.replace(
+            state, reference=reference, stability_weight_s=stability_weight_s
+        )
     return Capture(mode, now, commit, state, executed, id(ex.system))
 
 
@@ -187,10 +241,14 @@ def solve(
     seed: int = 0,
     progress: ProgressCallback | None = None,
 ) -> tuple[Schedule, float]:
-    """The planner's answer from the captured state, and its wall time."""
+    """The planner's answer from the captured state, and its wall time. Under `auto` the
+    answer is the better of `insert` and `replan` (`extra["live"]` says which, and what
+    each predicted)."""
     from lmas_kg.planning.scheduler import plan  # the solvers load when first needed
 
     t0 = time.perf_counter()
+    if taken.mode == INSERT:
+        return inserted(case, taken, taken.commit_s), time.perf_counter() - t0
     raw = plan(
         case,
         time_limit_s=time_limit_s,
@@ -198,8 +256,47 @@ def solve(
         state=taken.state,
         seed=seed,
         progress=progress,
+        bounds=False,  # the factory waits for the plan, not for a proof of its quality
     )
+    if taken.mode == AUTO:
+        raw = better_of(case, taken, inserted(case, taken, taken.commit_s), raw)
     return raw, time.perf_counter() - t0
+
+
+def inserted(case: Case, taken: Capture, not_before_s: float) -> Schedule:
+    """The running plan with the new assemblies inserted (`planning.insertion`); a
+    schedule without operations when they fit nowhere."""
+    from lmas_kg.planning.insertion import NoInsertion, insert
+
+    try:
+        return insert(
+            case,
+            taken.executed,
+            not_before_s=not_before_s,
+            failed_units=taken.state.failed_units,
+            station_ids=taken.state.station_ids,
+        )
+    except NoInsertion as err:
+        return Schedule(case.name, "infeasible", None, None, None, 0.0, {},
+                        extra={"reasons": [str(err)]})  # fmt: skip
+
+
+def better_of(case: Case, taken: Capture, by_insert: Schedule, by_replan: Schedule) -> Schedule:
+    """`auto`: the better of the two answers by the case's objective (`insert` on a tie),
+    with both predictions in `extra["live"]`."""
+    from lmas_kg.planning.objective import improves, schedule_key
+    from lmas_kg.planning.problem import PlanningProblem
+
+    problem = PlanningProblem.from_case(case, taken.state)
+    answers = {INSERT: by_insert, REPLAN: by_replan}
+    keys = {m: schedule_key(problem, s) for m, s in answers.items() if s.operations}
+    chosen = INSERT if INSERT in keys else REPLAN
+    if REPLAN in keys and INSERT in keys and improves(keys[REPLAN], keys[INSERT]):
+        chosen = REPLAN
+    out = answers[chosen]
+    predicted = {m: list(k) for m, k in keys.items()}
+    out.extra = {**out.extra, "live": {"chosen": chosen, "predicted": predicted}}
+    return out
 
 
 def commit(
@@ -213,13 +310,18 @@ def commit(
     # nothing new starts before the planner has answered (`now + charge`); what comes after
     # the commit time is already that late (an append's work, after the plan's end)
     charge_s = max(0.0, taken.now_s + charge_s - taken.commit_s)
-    plan = shifted(from_where_they_are(case, raw, taken.state), taken.state, charge_s)
+    chosen = chosen_mode(taken.mode, raw)
+    if chosen == INSERT:  # nothing of the running plan moves: insert after the charge
+        plan = raw if charge_s <= 0 else inserted(case, taken, taken.commit_s + charge_s)
+    else:
+        plan = shifted(from_where_they_are(case, raw, taken.state), taken.state, charge_s)
     current = in_force(ex)
     executed = as_executed(ex, current.schedule, current.move_iris, current.transport_iris, ex.now)
     moves, transports = match_iris(
         plan, executed, current.move_iris, current.transport_iris, current.revision + 1
     )
     ex.case = case  # the execution's case now has the new orders
+    ex.world.add_units(case)  # and the units added during the run
     smh = ex.disruptions
     if smh is not None:
         smh.case = case
@@ -249,21 +351,23 @@ def replan_now(
     charge_s: float | None = None,
     charge_factor: float = 1.0,
     seed: int = 0,
+    stability_weight_s: float = 0.0,
 ) -> LiveOutcome:
     """A live re-plan of an execution that stands while the planner works (the CLI, a run
     stepped as fast as possible): planned from now, charged `charge_s` (default
     `charge_factor` x the planning wall time) on the simulated clock."""
-    taken = capture(ex, case, mode, ex.now)
+    taken = capture(ex, case, mode, ex.now, stability_weight_s)
     raw, wall = solve(case, taken, time_limit_s=time_limit_s, threads=threads, seed=seed)
     charge = charge_s if charge_s is not None else charge_factor * wall
     return commit(ex, case, taken, raw, wall_s=wall, charge_s=charge)
 
 
 def churn(before: Schedule, after: Schedule, frozen: Collection[str]) -> int:
-    """How many operations of `before` not in `frozen` changed station, units or start by
-    more than `CHURN_SHIFT_S` in `after` (one left out counts as changed)."""
-    units_before = {s.id: sorted(s.equipment) for s in before.stations}
-    units_after = {s.id: sorted(s.equipment) for s in after.stations}
+    """How many operations of `before` not in `frozen` changed station (its type, cell or
+    units: a station not yet formed may be renamed and still be the same), or start by
+    more than `CHURN_SHIFT_S`, in `after` (one left out counts as changed)."""
+    where_before = {s.id: _where(s) for s in before.stations}
+    where_after = {s.id: _where(s) for s in after.stations}
     later = {o.id: o for o in after.operations}
     changed = 0
     for o in before.operations:
@@ -272,12 +376,15 @@ def churn(before: Schedule, after: Schedule, frozen: Collection[str]) -> int:
         n = later.get(o.id)
         if (
             n is None
-            or n.station != o.station
-            or units_after.get(n.station) != units_before.get(o.station)
+            or where_after.get(n.station) != where_before.get(o.station)
             or abs(n.start_s - o.start_s) > CHURN_SHIFT_S
         ):
             changed += 1
     return changed
+
+
+def _where(station: PlannedStation) -> tuple[str, tuple[int, ...], tuple[str, ...]]:
+    return station.station_type, tuple(station.cell), tuple(sorted(station.equipment))
 
 
 class LiveReplanner:
@@ -292,7 +399,7 @@ class LiveReplanner:
     """
 
     def __init__(
-        self, simulation: Simulation, *, charge_factor: float = 1.0, margin: float = 1.5
+        self, simulation: Simulation, *, charge_factor: float = 1.0, margin: float = 2.0
     ) -> None:
         self._simulation = simulation
         self._charge_factor = charge_factor
@@ -308,6 +415,7 @@ class LiveReplanner:
         threads: int,
         progress: ProgressCallback | None = None,
         still_current: Callable[[], bool] = lambda: True,
+        stability_weight_s: float = 0.0,
     ) -> LiveOutcome | None:
         """Plan the orders of `case` into the running execution and put the plan in force;
         None when no execution runs (configured and not finished) to plan into."""
@@ -323,7 +431,8 @@ class LiveReplanner:
                         return None
                     speed = sim.speed or 0.0
                     ahead = 0.0 if stand else time_limit_s * margin * speed
-                    taken = capture(ex, case, mode, ex.now if stand else sim.now() + ahead)
+                    commit_s = ex.now if stand else sim.now() + ahead
+                    taken = capture(ex, case, mode, commit_s, stability_weight_s)
                     running = sim.state == "running"
                 raw, wall = solve(
                     case, taken, time_limit_s=time_limit_s, threads=threads, progress=progress

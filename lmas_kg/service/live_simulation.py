@@ -48,6 +48,7 @@ class Simulation:
         self.state = "idle"  # idle | running | paused | finished
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._wake = threading.Event()  # the runner's wait: stop, or a new plan in force
         self._pace: tuple[float, float] = (0.0, 0.0)  # (wall, sim) at the last (re)start
         self._on_change = on_change
         self.error: str | None = None
@@ -93,10 +94,18 @@ class Simulation:
             self._changed()
 
     def pause(self) -> None:
+        """Stop the clock where it shows (`now`): the execution runs up to that time first,
+        so that a paused run never reads earlier than the running one did."""
+        with self.lock:
+            shown = self.now()
         self._halt()
         with self.lock:
+            ex = self.execution
             if self.state == "running":
                 self.state = "paused"
+                if ex is not None and not ex.finished and shown > ex.now:
+                    ex.run(until=shown)
+                    self._note_disruptions()
             self._changed()
 
     def reset(self) -> None:
@@ -175,12 +184,14 @@ class Simulation:
     def _launch(self) -> None:
         assert self.execution is not None
         self._stop.clear()
+        self._wake.clear()
         self._pace = (time.monotonic(), self.execution.now)
         self._thread = threading.Thread(target=self._run, name="lmas-simulation", daemon=True)
         self._thread.start()
 
     def _halt(self) -> None:
         self._stop.set()
+        self._wake.set()
         thread = self._thread
         if thread is not None and thread is not threading.current_thread():
             thread.join()
@@ -198,8 +209,9 @@ class Simulation:
                     break
                 if self.speed is not None:
                     delay = wall0 + (nxt - sim0) / self.speed - time.monotonic()
-                    if delay > 0 and self._stop.wait(delay):
-                        return
+                    if delay > 0 and self._wake.wait(delay):
+                        self._wake.clear()  # stopped, or a live re-plan may have put an
+                        continue  # event before `nxt`: look again
                 with self.lock:
                     if self._stop.is_set():
                         return
@@ -237,6 +249,7 @@ class Simulation:
         smh = None if ex is None else ex.disruptions
         if smh is None or not smh.run.decisions:
             self.plan = plan
+        self._wake.set()  # the runner waits for the next event of the plan before
         self._changed()
 
     def inject(self, unit: str, at: float | str | None, strategy: str) -> dict[str, Any]:

@@ -71,11 +71,13 @@ class Orders:
             self._accept(job)
             return job, False
 
-    def plan_now(self) -> Job:
-        """Queue a planning job for the orders the knowledge graph holds (R29)."""
+    def plan_now(self, mode: str | None = None) -> Job:
+        """Queue a planning job for the orders the knowledge graph holds (R29); `mode`: the
+        live mode it needs (default the orders')."""
         case = self._knowledge.case()
         with self._changes:
-            job = Job(id=secrets.token_hex(8), orders=[o.id for o in case.orders.orders])
+            orders = [o.id for o in case.orders.orders]
+            job = Job(id=secrets.token_hex(8), orders=orders, mode=mode)
             self._jobs.save([job])
             self._accept(job)
             return job

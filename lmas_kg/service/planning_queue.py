@@ -10,19 +10,28 @@ import contextlib
 import logging
 import queue
 import threading
+import time
 from typing import Any
 
 from lmas_kg.knowledge import loading
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.progress import Progress
 from lmas_kg.service.config import ServiceConfig
+from lmas_kg.service.equipment_changes import initial_state
 from lmas_kg.service.jobs import Job, JobRegistry, timestamp
-from lmas_kg.service.live_replan import LiveOutcome, LiveReplanner, live_mode
+from lmas_kg.service.live_replan import (
+    LiveOutcome,
+    LiveReplanner,
+    live_mode,
+    stability_weight,
+)
 from lmas_kg.service.planning_history import PlanningRecord, solution
 from lmas_kg.service.plans import Plans
 from lmas_kg.service.system_knowledge import SystemKnowledge
 
 log = logging.getLogger(__name__)
+BURST_QUIET_S = 0.25  # a job queued within this of the last one joins its batch...
+BURST_MAX_S = 1.5  # ...for at most this long after the first (the latency it costs)
 
 
 class PlanningQueue:
@@ -43,6 +52,12 @@ class PlanningQueue:
         self._live = live
         self._queue: queue.Queue[str | None] = queue.Queue()  # job ids; None: stop
         self._worker: threading.Thread | None = None
+        self._planning = threading.Lock()  # held while a batch is planned (`exclusive`)
+
+    def exclusive(self) -> threading.Lock:
+        """Held, no batch is being planned: an order change waits for the one planning
+        (whose plan it must see) and keeps the next from reading the case meanwhile."""
+        return self._planning
 
     def put(self, job_id: str) -> None:
         """Queue job `job_id` (planned once the worker runs)."""
@@ -70,7 +85,8 @@ class PlanningQueue:
             if not jobs:
                 continue
             try:
-                self._plan(jobs)
+                with self._planning:
+                    self._plan(jobs)
             except Exception as exc:  # the worker must survive a failing plan
                 log.exception("planning jobs %s failed", ", ".join(j.id for j in jobs))
                 finished = timestamp()
@@ -80,17 +96,21 @@ class PlanningQueue:
                     self._jobs.save(jobs)
 
     def _next_batch(self) -> list[str] | None:
-        """The next job and every job queued meanwhile (each once), or None when stopping.
+        """The next job and every job queued until the queue has been quiet for
+        `BURST_QUIET_S` (at most `BURST_MAX_S` after the first), each once, or None when
+        stopping.
 
         They are planned by the same run: a plan covers all the orders the graph holds, so
-        a burst of N orders is planned once, not N times."""
+        a burst of N orders (posted one after another) is planned once, not N times."""
         job_id = self._queue.get()
         if job_id is None:
             return None
         batch = [job_id]
+        until = time.monotonic() + BURST_MAX_S
         while True:
+            wait = min(BURST_QUIET_S, until - time.monotonic())
             try:
-                more = self._queue.get_nowait()
+                more = self._queue.get(timeout=wait) if wait > 0 else self._queue.get_nowait()
             except queue.Empty:
                 return list(dict.fromkeys(batch))
             if more is None:
@@ -125,17 +145,19 @@ class PlanningQueue:
         if self._live is not None:
             live = self._live.plan(
                 case,
-                mode=live_mode(case.orders.optimization.extra, self._config.live_mode),
-                time_limit_s=limit,
+                mode=next((j.mode for j in jobs if j.mode), None)
+                or live_mode(case.orders.optimization.extra, self._config.live_mode),
+                time_limit_s=min(limit, self._config.live_time_limit_s),
                 threads=self._config.plan_threads,
                 progress=progress,
                 still_current=lambda: generation == self._knowledge.generation,
+                stability_weight_s=stability_weight(case.orders.optimization.extra),
             )
         if live is not None:
             schedule = live.raw
         else:
             schedule = plan(case, time_limit_s=limit, threads=self._config.plan_threads,
-                            progress=progress)  # fmt: skip
+                            state=initial_state(self._store, case), progress=progress)  # fmt: skip
         result: dict[str, Any] = solution(schedule) | {"reasons": schedule.extra.get("reasons")}
         if live is not None:  # planned into the running execution, already in force
             result |= {"live": live.to_json(), "churn": live.churn}

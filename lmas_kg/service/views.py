@@ -20,7 +20,7 @@ from lmas_kg.service.queries import render
 from lmas_kg.service.system_knowledge import SystemKnowledge
 
 MAX_EVENTS = 10000  # the most events one read returns
-#: an order's status from its planning job's, until its order holon has a state
+#: an order's status from its planning job's, until its order holons have a state
 _ORDER_STATUS = {"queued": "accepted", "running": "planning", "done": "planned"}
 
 
@@ -83,7 +83,7 @@ class Views:
         self, *, after: int = 0, limit: int = 200, holon: str | None = None
     ) -> list[dict[str, Any]]:
         """The transitions after sequence number `after`, oldest first (of holon `holon`,
-        an id such as OH-ORDER_1, only)."""
+        an id such as OH-ORDER_1-AH-0, only)."""
         holon_iri = None if holon is None else self.find_holon(holon)["holon"]
         return self._events("events", after, limit, holon_iri)
 
@@ -118,26 +118,50 @@ class Views:
     def orders(self) -> list[dict[str, Any]]:
         case = self._knowledge.case()
         progress = orders_progress(self._store, self._simulation, case)
-        return [self._order_view(case, o.id, progress[o.id]) for o in case.orders.orders]
+        holons = self._order_holon_views()
+        return [self._order_view(case, o.id, progress[o.id], holons) for o in case.orders.orders]
 
     def order(self, order_id: str) -> dict[str, Any]:
         case = self._knowledge.case()
         if not any(o.id == order_id for o in case.orders.orders):
             raise NotFound("order", f"There is no order {order_id!r}.")
         progress = orders_progress(self._store, self._simulation, case)
-        return self._order_view(case, order_id, progress[order_id])
+        holons = self._order_holon_views()
+        return self._order_view(case, order_id, progress[order_id], holons)
 
-    def _order_view(self, case: Case, order_id: str, progress: dict[str, Any]) -> dict[str, Any]:
-        """An order with its status (its order holon's state once there is one, else its
-        planning job's) and its `progress` (order_progress.py)."""
+    def _order_holon_views(self) -> dict[str, dict[str, Any]]:
+        """The order holons by the IRI of the assembly each controls (none before an
+        execution runs)."""
+        with self._simulation.exclusive() as ex:
+            if ex is None:
+                return {}
+            views = self._holon_views().values()
+        return {v["controls"]: v for v in views if v["kind"] == "OrderHolon" and v["controls"]}
+
+    def _order_view(
+        self,
+        case: Case,
+        order_id: str,
+        progress: dict[str, Any],
+        order_holons: dict[str, dict[str, Any]],
+    ) -> dict[str, Any]:
+        """An order with its status and its `progress` (order_progress.py). The status is
+        derived from its order holons' states once they have one (one holon per assembly;
+        `hms.order_state`: DONE when all are, IN_PROCESS when any is, ...), else its
+        planning job's; `holons` names those holons."""
+        from lmas_kg.holons import hms
+
         order = next(o for o in case.orders.orders if o.id == order_id)
         job = self._jobs.latest_for(order_id)
-        holon = None
-        with self._simulation.exclusive() as ex:
-            if ex is not None:
-                holon = self._holon_views().get(ns.instance_iri("holon", f"OH-{order_id}"))
-        if holon is not None and holon.get("state"):
-            status = holon["state"]
+        assemblies = [a.id for a in case.assemblies() if a.order == order_id]
+        every = [*assemblies, *order.cancelled_assemblies]  # a cancelled one's holon: CANCELLED
+        routes = [order_holons.get(ns.instance_iri("assembly", a)) for a in every]
+        holons = [h for h in routes if h is not None]
+        state = hms.order_state(h["state"] for h in holons)
+        if state is not None:
+            status = state
+        elif order.cancelled_assemblies and not assemblies:
+            status = "CANCELLED"
         elif job is None:
             status = "accepted"
         else:
@@ -146,8 +170,8 @@ class Views:
             "id": order.id,
             "status": status,
             "order": order.to_json(),
-            "assemblies": [a.id for a in case.assemblies() if a.order == order_id],
+            "assemblies": assemblies,
             "job": None if job is None else job.id,
-            "holon": None if holon is None else holon["id"],
+            "holons": [h["id"] for h in holons],
             "progress": progress,
         }

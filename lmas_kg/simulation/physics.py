@@ -80,6 +80,16 @@ class World:
             ns.instance_iri("equipment", u.id): ns.cell_iri(*u.location) for u in case.equipment
         }
 
+    def add_units(self, case: Case) -> None:
+        """Units of `case` the world does not know yet (added during the run): at their
+        initial cells from now on."""
+        self.case = case
+        self._speed |= {e.id: e.speed_m_s for e in case.equipment_types}
+        for u in case.equipment:
+            if u.id not in self._type:
+                self._type[u.id] = u.equipment_type
+                self.where[ns.instance_iri("equipment", u.id)] = ns.cell_iri(*u.location)
+
     def bind(self, local: LocalSchedules, publish: Callable[[Event], None]) -> None:
         self._local = local
         self._publish = publish

@@ -52,22 +52,23 @@ def test_operator_page_case_order_gantt_and_holons(page):
     # 4. start the paced simulation: holons appear and change state, executed bars grow
     page.fill("#speed", "200")
     page.click("#sim-start")
-    row = page.locator("tr[data-holon='OH-ORDER_1'] td.state")
+    row = page.locator("tr[data-holon='OH-ORDER_1-AH-0'] td.state")
     row.wait_for()
     # The holon is created PLANNED; on a slow machine its first drawn state may already be the
     # next one, so the test waits for IN_PROCESS instead of for "any change" (which could be DONE).
     assert row.text_content() in ("PLANNED", "IN_PROCESS")
     page.wait_for_function(
-        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent"
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1-AH-0'] td.state\").textContent"
         " === 'IN_PROCESS'"
     )
 
     # 5. pause an order holon from its row, then the whole simulation
-    page.click("tr[data-holon='OH-ORDER_1'] button.holon-pause")
+    page.click("tr[data-holon='OH-ORDER_1-AH-0'] button.holon-pause")
     page.wait_for_function(
-        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent === 'PAUSED'"
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1-AH-0'] td.state\").textContent"
+        " === 'PAUSED'"
     )
-    page.click("tr[data-holon='OH-ORDER_1'] button.holon-unpause")
+    page.click("tr[data-holon='OH-ORDER_1-AH-0'] button.holon-unpause")
     page.wait_for_selector("#gantt-svg rect.exec")
     page.wait_for_selector("#gantt-now", state="attached")
     shot(page, "operator-executing.png")

@@ -107,14 +107,15 @@ def test_a_paced_run_is_pushed_to_the_map_the_holons_and_the_orders(page, served
 
 
 def test_the_holon_detail_shows_history_schedule_and_commands(page):
-    page.click("tr[data-holon='OH-ORDER_1'] td.state")
+    page.click("tr[data-holon='OH-ORDER_1-AH-0'] td.state")
     page.wait_for_selector("#holon-detail:not([hidden])")
     page.wait_for_function("document.querySelectorAll('#detail-history tr').length >= 1")
     assert page.locator("#detail-schedule tr").count() >= 15  # its pump's operations
     page.wait_for_selector("#detail-commands button[data-command='pause']")
     page.click("#detail-commands button[data-command='pause']")
     page.wait_for_function(
-        "document.querySelector(\"tr[data-holon='OH-ORDER_1'] td.state\").textContent === 'PAUSED'"
+        "document.querySelector(\"tr[data-holon='OH-ORDER_1-AH-0'] td.state\").textContent"
+        " === 'PAUSED'"
     )
     page.wait_for_selector("#detail-commands button[data-command='unpause']")
     page.click("#detail-commands button[data-command='unpause']")

@@ -113,7 +113,7 @@ def test_order_update_schedule_and_equipment_abort_over_http(planned_server: Ser
     station = next(s for s in plan["stations"] if s["id"] == op["station"])
     with planned_server.client() as c:
         at(c, (op["start_s"] + op["end_s"]) / 2)
-        order = "OH-" + op["order"]
+        order = f"OH-{op['order']}-{op['assembly']}"  # the order holon of its assembly
         assert c.post(f"/holons/{order}/replan").json()["state"] == "IN_REPLAN"
         body = refused(c.post(f"/holons/{order}/pause"), "illegal-transition")
         assert body["state"] == "IN_REPLAN" and body["allowed"] == ["update_schedule"]

@@ -24,7 +24,7 @@ def test_each_row_offers_its_kinds_commands_as_its_state_allows(planned_server: 
         assert names == ["pause", "unpause", "resetup", "replan", "update_schedule"]
         for disabled in ("unpause", "resetup", "replan", "update_schedule"):
             assert page.locator(f"{row} button.holon-{disabled}").is_disabled()
-        order = "tr[data-holon='OH-" + op["order"] + "']"
+        order = f"tr[data-holon='OH-{op['order']}-{op['assembly']}']"  # its assembly's
         assert page.locator(f"{order} button.holon-pause").is_enabled()
         assert page.locator("tr[data-kind='AssemblyEquipmentHolon'] button.holon-abort").count() > 0
         assert page.locator("tr[data-kind='SubAssemblyHolon'] button").count() == 0

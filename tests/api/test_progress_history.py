@@ -63,6 +63,13 @@ def ops_of(schedule: dict, order: str) -> list[dict]:
     return [o for o in schedule["operations"] if o["order"] == order]
 
 
+def first_route(schedule: dict) -> tuple[str, str]:
+    """ORDER_1's assembly whose operation ends first, with its order holon's id: in
+    process at `mid` (one holon per assembly)."""
+    first = min(ops_of(schedule, "ORDER_1"), key=lambda o: (o["end_s"], o["id"]))
+    return first["assembly"], f"OH-ORDER_1-{first['assembly']}"
+
+
 def progress(c: httpx.Client) -> dict[str, dict]:
     listed = {o["id"]: o["progress"] for o in c.get("/orders").json()}
     for order, shown in listed.items():  # one order's view says the same as the list
@@ -151,15 +158,21 @@ def test_holon_detail_history_schedule_and_commands(run: Run):
         c.post("/simulation/reset")
         c.put("/simulation/time", json={"time_s": run.seen["mid"]})
         schedule = c.get("/schedule").json()
-        order = c.get("/holons/OH-ORDER_1").json()
+        assembly, route = first_route(schedule)
+        order = c.get(f"/holons/{route}").json()
         assert order["state"] == "IN_PROCESS"
-        events = c.get("/events", params={"holon": "OH-ORDER_1", "limit": 10000}).json()
+        assert order["controls"].endswith(f"/assembly/{assembly}")
+        assert c.get("/orders/ORDER_1").json()["status"] == "IN_PROCESS"
+        events = c.get("/events", params={"holon": route, "limit": 10000}).json()
         assert order["history"] == [{k: v for k, v in e.items() if k != "holon"} for e in events]
         assert order["history"][-1]["to"] == order["state"]
         assert [e["sequence"] for e in order["events"]] == [
             e["sequence"] for e in reversed(order["history"])
         ][:20]
-        planned = sorted(ops_of(schedule, "ORDER_1"), key=lambda o: (o["start_s"], o["end_s"]))
+        planned = sorted(  # its route: its assembly's operations
+            (o for o in schedule["operations"] if o["assembly"] == assembly),
+            key=lambda o: (o["start_s"], o["end_s"]),
+        )
         assert [
             (a["kind"], a["id"], a["station"], a["start_s"], a["end_s"]) for a in order["schedule"]
         ] == [("operation", o["id"], o["station"], o["start_s"], o["end_s"]) for o in planned]
@@ -192,17 +205,17 @@ def test_holon_detail_history_schedule_and_commands(run: Run):
         assert problem_rule(c.get("/holons/NOPE"), 404) == "holon"
 
         # each listed command is accepted, each other one refused: in every state met
-        assert assert_unlisted_are_refused(c, "OH-ORDER_1") == ["pause", "replan"]
-        accept(c, "OH-ORDER_1", "pause", "PAUSED")
-        assert assert_unlisted_are_refused(c, "OH-ORDER_1") == ["unpause", "replan"]
-        accept(c, "OH-ORDER_1", "unpause", "IN_PROCESS")
-        accept(c, "OH-ORDER_1", "replan", "IN_REPLAN")
-        assert assert_unlisted_are_refused(c, "OH-ORDER_1") == ["update_schedule"]
-        accept(c, "OH-ORDER_1", "update_schedule", "PLANNED")
+        assert assert_unlisted_are_refused(c, route) == ["pause", "replan"]
+        accept(c, route, "pause", "PAUSED")
+        assert assert_unlisted_are_refused(c, route) == ["unpause", "replan"]
+        accept(c, route, "unpause", "IN_PROCESS")
+        accept(c, route, "replan", "IN_REPLAN")
+        assert assert_unlisted_are_refused(c, route) == ["update_schedule"]
+        accept(c, route, "update_schedule", "PLANNED")
         c.post("/simulation/reset")
         c.put("/simulation/time", json={"time_s": run.seen["mid"]})
-        accept(c, "OH-ORDER_1", "pause", "PAUSED")
-        accept(c, "OH-ORDER_1", "replan", "IN_REPLAN")
+        accept(c, route, "pause", "PAUSED")
+        accept(c, route, "replan", "IN_REPLAN")
         c.post("/simulation/reset")
 
 

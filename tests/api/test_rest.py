@@ -74,9 +74,11 @@ def test_knowledge_order_job_schedule_simulation_snapshot_events(server: Server)
         snapshot = c.get("/snapshot").json()
         kinds = {h["kind"] for h in snapshot["holons"]}
         assert {"OrderHolon", "StationHolon", "AssemblyEquipmentHolon", "BrokerHolon"} <= kinds
-        states = {h["id"]: h["state"] for h in snapshot["holons"]}
-        assert states["OH-ORDER_1"] == "DONE"
-        assert c.get("/holons/OH-ORDER_1").json()["state"] == "DONE"
+        states = {h["id"]: h["state"] for h in snapshot["holons"] if h["kind"] == "OrderHolon"}
+        routes = [f"OH-ORDER_1-{a}" for a in order["assemblies"]]  # one per assembly
+        assert sorted(states) == sorted(routes) and set(states.values()) == {"DONE"}
+        assert c.get("/holons/OH-ORDER_1-AH-0").json()["state"] == "DONE"
+        assert c.get("/orders/ORDER_1").json()["holons"] == routes
         assert len(c.get("/holons", params={"kind": "StationHolon"}).json()) >= 1
 
         events = c.get("/events", params={"limit": 10000}).json()
@@ -84,7 +86,7 @@ def test_knowledge_order_job_schedule_simulation_snapshot_events(server: Server)
         assert len(events) == snapshot["simulation"]["transitions"] == snapshot["last_event"]
         assert events[0]["holon"] and events[0]["to"] and "cause" in events[0]
         assert c.get("/events", params={"after": len(events) - 2}).json() == events[-2:]
-        order_events = c.get("/events", params={"holon": "OH-ORDER_1"}).json()
+        order_events = c.get("/events", params={"holon": "OH-ORDER_1-AH-0"}).json()
         assert order_events[-1]["to"] == "DONE"
 
         record = c.get("/simulation/record").json()
@@ -100,13 +102,13 @@ def test_paced_simulation_holon_commands_set_time_and_reset(planned_server: Serv
         assert r.status_code == 200 and r.json()["speed"] == 100
 
         def order_in_process():
-            return c.get("/holons/OH-ORDER_1").json()["state"] == "IN_PROCESS"
+            return c.get("/holons/OH-ORDER_1-AH-0").json()["state"] == "IN_PROCESS"
 
         wait_for(order_in_process)
-        paused = c.post("/holons/OH-ORDER_1/pause")
+        paused = c.post("/holons/OH-ORDER_1-AH-0/pause")
         assert paused.status_code == 200, paused.text
         assert paused.json()["state"] == "PAUSED"
-        assert c.post("/holons/OH-ORDER_1/unpause").json()["state"] == "IN_PROCESS"
+        assert c.post("/holons/OH-ORDER_1-AH-0/unpause").json()["state"] == "IN_PROCESS"
         station = assert_problem(c.post("/holons/SH-SH_1/resetup"), 409)  # not IN_REPLAN
         assert "resetup" not in station["allowed"]
 

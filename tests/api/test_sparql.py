@@ -103,7 +103,7 @@ def test_rdflib_sparqlstore_select_ask_construct(endpoint: str):
     assert g.query(ASK_STATION).askAnswer is True
     built = g.query(CONSTRUCT).graph
     assert len(built) == 7
-    n = URIRef(ns.ID + "holon/OH-ORDER_1")
+    n = URIRef(ns.ID + "holon/OH-ORDER_1-AH-0")
     assert isinstance(n, URIRef)
 
 

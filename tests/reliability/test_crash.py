@@ -109,7 +109,7 @@ def test_the_consistency_rules_catch_half_written_transitions_and_orders():
         )
         service.store.update(
             f"DELETE WHERE {{ GRAPH <{execution}> {{ ?h <{hol}hasState> ?s . "
-            f"?h <http://purl.org/dc/terms/identifier> 'OH-ORDER_1' }} }}"
+            f"?h <http://purl.org/dc/terms/identifier> 'OH-ORDER_1-AH-0' }} }}"
         )
         service.store.update(
             f"INSERT DATA {{ GRAPH <{execution}> {{ "
@@ -224,7 +224,7 @@ def test_kill_minus_9_during_a_paced_simulation(tmp_path):
             assert record["drift_s"] == 0.0
             assert not execution_violations(_Endpoint(srv.url))
             _assert_snapshot_matches_log(c)
-            assert c.get("/holons/OH-ORDER_1").json()["state"] == "DONE"
+            assert c.get("/holons/OH-ORDER_1-AH-0").json()["state"] == "DONE"
     finally:
         srv.stop()
 
@@ -341,7 +341,7 @@ def test_kill_minus_9_during_a_live_replan(tmp_path):
             assert len(ops) == len(set(ops)) == len(before) + OPS_PER_ASSEMBLY
             c.post("/simulation/start", json={"paced": False})
             wait_for(lambda: c.get("/simulation").json()["state"] == "finished", 60)
-            assert c.get("/holons/OH-ORDER_2").json()["state"] == "DONE"
+            assert c.get("/orders/ORDER_2").json()["status"] == "DONE"  # its holons'
             assert not execution_violations(_Endpoint(srv.url))
     finally:
         srv.stop()

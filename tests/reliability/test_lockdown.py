@@ -337,7 +337,7 @@ def test_mutating_calls_need_the_bearer_token(opened_server: Server):
     before = content(opened_server)
     with httpx.Client(base_url=url, timeout=60) as c:
         for method, path in mutating:
-            concrete = path.replace("{holon_id}", "OH-ORDER_1").replace("{name}", "x")
+            concrete = path.replace("{holon_id}", "OH-ORDER_1-AH-0").replace("{name}", "x")
             for headers in (
                 {},
                 {"Authorization": "Bearer wrong"},

@@ -11,21 +11,20 @@ from __future__ import annotations
 
 import copy
 import json
-import time
+import shutil
 from pathlib import Path
 
 import pytest
 
-from lmas_kg.holons import hms
+from lmas_kg.disruption import parse_failure
 from lmas_kg.knowledge.loading import load_case, read_case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.facade import Service
 from lmas_kg.service.jobs import timestamp
-from lmas_kg.service.live_replan import churn
+from lmas_kg.service.live_replan import check_live_mode, churn
 from lmas_kg.service.run_case import (
     OrderArrival,
     RunError,
@@ -33,26 +32,7 @@ from lmas_kg.service.run_case import (
     run_schedule,
 )
 from lmas_kg.simulation.record import ExecutionRecord
-from support.paths import FIXTURES
-
-CASE = FIXTURES / "execution_tiny"
-SCHEDULE = FIXTURES / "execution_tiny_schedule.json"
-LIVE = {"time_limit_s": 2.0, "threads": 1, "charge_s": 5.0}
-
-
-def order(order_id: str, quantity: int = 1, **optimization: object) -> dict:
-    content: dict = {
-        "orders": [
-            {
-                "id": order_id,
-                "items": [{"assembly_type": "ASM_A", "quantity": quantity}],
-                "earliest_start_s": 0.0,
-            }
-        ]
-    }
-    if optimization:
-        content["optimization"] = dict(optimization)
-    return content
+from support.live import CASE, LIVE, SCHEDULE, audit, order, start_planned, wait
 
 
 def run(*arrivals: OrderArrival, **live: object) -> tuple[KnowledgeStore, ExecutionRecord]:
@@ -65,35 +45,6 @@ def run(*arrivals: OrderArrival, **live: object) -> tuple[KnowledgeStore, Execut
 @pytest.fixture(scope="module")
 def without_orders() -> ExecutionRecord:
     return run()[1]
-
-
-def begun_before(record: ExecutionRecord, t: float) -> dict[str, tuple[object, ...]]:
-    """What had begun before `t` (operations, station setups, transports) and how it went."""
-    ex = record.executed
-    begun: dict[str, tuple[object, ...]] = {
-        o.id: (o.station, o.start_s, o.end_s) for o in ex.operations if o.start_s < t
-    }
-    for s in ex.stations:
-        if s.setup_start_s < t:
-            begun[s.id] = (tuple(s.equipment), s.setup_start_s, s.ready_s)
-    for tr in ex.transports:
-        if tr.start_s < t:
-            begun[f"{tr.assembly}@{tr.start_s}"] = (tr.transporter, tr.end_s)
-    return begun
-
-
-def audit(store: KnowledgeStore, record: ExecutionRecord, base: ExecutionRecord, t: float) -> None:
-    """Valid, nothing begun before `t` changed, every ordered assembly done."""
-    case = read_case(store)
-    assert check_schedule(case, record.executed, allow_spares=True) == []
-    before = begun_before(base, t)
-    assert before and begun_before(record, t) == before
-    wanted = {a.operation_id(op.operation_type) for a in case.assemblies() for op in
-              case.assembly_type(a.assembly_type).operations}  # fmt: skip
-    assert {o.id for o in record.executed.operations} == wanted
-    snap = hms.snapshot(store)
-    assert {v.state for v in snap.values() if v.kind == "OrderHolon"} == {"DONE"}
-    assert record.executed_completion_s is not None
 
 
 @pytest.mark.parametrize(
@@ -159,6 +110,110 @@ def test_churn_counts_unstarted_operations_that_moved():
     other = copy.deepcopy(plan)
     next(s for s in other.stations if s.id == "SH_3").equipment = ["rt1_2"]
     assert churn(plan, other, frozen=set()) == 1
+    renamed = copy.deepcopy(plan)  # the same station under a new id is no change
+    for s in renamed.stations:
+        s.id = s.id.replace("SH_", "SN_")
+    for o in renamed.operations:
+        o.station = o.station.replace("SH_", "SN_")
+    assert churn(plan, renamed, frozen=set()) == 0
+
+
+def kept_as_planned(base: ExecutionRecord, record: ExecutionRecord) -> None:
+    """Every activity of the run without the order went exactly as then (by content: a
+    station's id may differ)."""
+    where = {s.id: (s.station_type, tuple(s.cell), tuple(s.equipment), s.setup_start_s,
+                    s.dissolve_s) for s in record.executed.stations}  # fmt: skip
+    old = {s.id: (s.station_type, tuple(s.cell), tuple(s.equipment), s.setup_start_s,
+                  s.dissolve_s) for s in base.executed.stations}  # fmt: skip
+    ops = {o.id: (where[o.station], o.start_s, o.end_s) for o in record.executed.operations}
+    assert {o.id: (old[o.station], o.start_s, o.end_s) for o in base.executed.operations} == {
+        i: ops[i] for i in (o.id for o in base.executed.operations)
+    }
+    trips = {(t.assembly, t.transporter, t.start_s, t.end_s) for t in record.executed.transports}
+    assert {(t.assembly, t.transporter, t.start_s, t.end_s) for t in base.executed.transports} <= (
+        trips
+    )
+
+
+@pytest.mark.parametrize("t", [30.0, 275.0, 365.0])
+def test_insert_keeps_the_running_plan_and_fills_its_gaps(without_orders, t):
+    store, record = run(OrderArrival("new.json", order("ORDER_2", 2), t), mode="insert")
+    audit(store, record, without_orders, t)
+    kept_as_planned(without_orders, record)
+    (replan,) = record.extra["live_replans"]
+    assert replan["mode"] == replan["chosen"] == "insert" and replan["churn"] == 0
+    new = [o for o in record.executed.operations if o.order == "ORDER_2"]
+    assert len(new) == 6 and min(o.start_s for o in new) >= t + 5.0 - 0.01  # the charge
+    # the new work starts before the running plan ends (append's start): in its gaps
+    # and on the units it has set free
+    assert min(o.start_s for o in new) < without_orders.executed_completion_s
+    _, appended = run(OrderArrival("new.json", order("ORDER_2", 2), t), mode="append")
+    assert record.executed_completion_s < appended.executed_completion_s
+
+
+def test_auto_takes_the_better_prediction_of_insert_and_replan(without_orders):
+    store, record = run(OrderArrival("new.json", order("ORDER_2", 2), 30.0), mode="auto")
+    audit(store, record, without_orders, 30.0)
+    (replan,) = record.extra["live_replans"]
+    predicted = replan["predicted"]
+    assert set(predicted) == {"insert", "replan"}
+    better = min(predicted, key=lambda m: (predicted[m], m != "insert"))
+    assert replan["chosen"] == better
+    # a stability weight makes changes cost: insert changes nothing
+    calm = run(OrderArrival("new.json", order("ORDER_2", 2), 30.0), mode="auto",
+               stability_weight_s=1000.0)[1].extra["live_replans"][0]  # fmt: skip
+    assert calm["chosen"] == "insert" and calm["churn"] == 0
+
+
+def test_a_stability_weight_trades_makespan_for_fewer_changes(without_orders):
+    churns, ends = [], []
+    for weight in (0.0, 100.0):
+        store, record = run(OrderArrival("new.json", order("ORDER_2", 2), 30.0),
+                            stability_weight_s=weight)  # fmt: skip
+        audit(store, record, without_orders, 30.0)
+        (replan,) = record.extra["live_replans"]
+        churns.append(replan["churn"])
+        ends.append(record.executed_completion_s)
+    assert churns[0] > churns[1] and ends[0] <= ends[1]
+
+
+def test_an_order_during_a_disruptions_replan(tmp_path: Path):
+    """rt1_1 fails at the end of AH-0-OP-X_1 (150 s); REORGANIZATION re-plans without it,
+    charged 5 s. The order arrives at 152 s, while that re-plan's time runs: it is planned
+    from the state the reorganisation left, still without the failed unit."""
+    folder = tmp_path / "tiny_plus"
+    shutil.copytree(CASE, folder)
+    units = json.loads((folder / "assembly_equipment.json").read_text())
+    units += [{"id": "rt1_3", "equipment_type": "rt1", "location": [0, 0]},
+              {"id": "rt2_2", "equipment_type": "rt2", "location": [0, 0]}]  # fmt: skip
+    (folder / "assembly_equipment.json").write_text(json.dumps(units))
+
+    def go(*orders: OrderArrival) -> tuple[KnowledgeStore, ExecutionRecord]:
+        store = KnowledgeStore()
+        case = load_case(store, folder)
+        failure = parse_failure("rt1_1@AH-0-OP-X_1:REORGANIZATION")
+        disruption = {"replan_limit_s": 2.0, "threads": 1, "charge_s": 5.0}
+        return store, run_schedule(store, case, Schedule.read(SCHEDULE), failures=[failure],
+                                   disruption=disruption, orders=orders, live=LIVE)  # fmt: skip
+
+    _, base = go()
+    (failure,) = base.disruptions
+    assert failure["at_s"] == 150.0 and failure["strategy"] == "REORGANIZATION"
+    store, record = go(OrderArrival("new.json", order("ORDER_2"), 152.0))
+    audit(store, record, base, 152.0)
+    (replan,) = record.extra["live_replans"]
+    assert replan["orders"] == ["ORDER_2"] and replan["now_s"] == 152.0
+    assert record.disruptions[0]["strategy"] == "REORGANIZATION"
+    after = [s for s in record.executed.stations if s.setup_start_s > 150.0]
+    assert after and all("rt1_1" not in s.equipment for s in after)
+
+
+@pytest.mark.parametrize("weight", [-1, "high", True])
+def test_a_bad_stability_weight_is_refused(weight):
+    with pytest.raises(InvalidInput) as err:
+        check_live_mode(order("ORDER_2", stability_weight_s=weight))
+    (v,) = err.value.violations
+    assert (v.location, v.rule) == ("/optimization/stability_weight_s", "stability-weight")
 
 
 def test_bad_order_arrivals_name_the_file_and_the_field(tmp_path: Path):
@@ -182,38 +237,6 @@ def test_bad_order_arrivals_name_the_file_and_the_field(tmp_path: Path):
 
 
 # -- the service: POST /orders while the execution runs --------------------------------
-
-
-def tiny_files() -> dict:
-    files = {p.name: json.loads(p.read_text()) for p in CASE.glob("*.json")}
-    files["customer_order.json"]["optimization"]["time_limit_s"] = 2
-    return files
-
-
-def wait(predicate, timeout_s: float = 60.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        found = predicate()
-        if found:
-            return found
-        time.sleep(0.05)
-    raise AssertionError("timed out")
-
-
-@pytest.fixture
-def service(tmp_path: Path):
-    svc = Service(KnowledgeStore(), ServiceConfig(plan_time_limit_s=2.0, plan_threads=1))
-    svc.start()
-    try:
-        yield svc
-    finally:
-        svc.close()
-
-
-def start_planned(svc: Service) -> None:
-    svc.put_knowledge(tiny_files())
-    job = svc.plan_now()
-    assert svc.wait_for_job(job.id, 60).status == "done"
 
 
 def test_orders_during_a_paced_run_are_put_in_force_without_a_reset(service: Service):
@@ -256,10 +279,11 @@ def test_a_burst_during_a_run_is_planned_together(service: Service):
         accepted.append(timestamp())  # queued by now
     finished = [service.wait_for_job(j.id, 120) for j in jobs]
     assert {j.status for j in finished} == {"done"}
-    # accepting an order takes a while (the merged case is validated): the planner takes
-    # every job queued when it starts, so no job waits while another run starts
+    # the planner waits until the queue has been quiet for 0.25 s (orders here come a few
+    # tens of ms apart): one run, two when a slow machine spaces two orders more widely;
+    # no job waits while another run starts
     runs = sorted({j.started_at for j in finished if j.started_at is not None})
-    assert len(runs) < 20
+    assert len(runs) <= 2
     for j, queued in zip(finished, accepted, strict=True):
         assert j.started_at is not None
         assert not [r for r in runs if queued < r < j.started_at]

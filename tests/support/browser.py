@@ -62,12 +62,27 @@ def open_page(url: str, *, width: int = 1400, height: int = 1000) -> Iterator[sy
         assert outside == [], outside
 
 
-def shot(page: sync_api.Page, name: str, selector: str | None = None) -> Path:
-    """A screenshot of the whole page, or of the element `selector` only."""
+def shot(page: sync_api.Page, name: str, *selectors: str) -> Path:
+    """A screenshot of the whole page, or of the element `selector` only, or of the smallest
+    rectangle holding all the `selectors`' elements."""
     SHOTS.mkdir(parents=True, exist_ok=True)
     path = SHOTS / name
-    if selector is None:
+    if not selectors:
         page.screenshot(path=str(path), full_page=True)
+    elif len(selectors) == 1:
+        page.locator(selectors[0]).screenshot(path=str(path))
     else:
-        page.locator(selector).screenshot(path=str(path))
+        page.screenshot(path=str(path), full_page=True, clip=_around(page, selectors))
     return path
+
+
+def _around(page: sync_api.Page, selectors: tuple[str, ...]) -> sync_api.FloatRect:
+    """The rectangle in page coordinates around the elements, as `clip` takes it."""
+    boxes = page.evaluate(
+        "sels => sels.map(s => { const r = document.querySelector(s).getBoundingClientRect();"
+        " return [r.left + scrollX, r.top + scrollY, r.right + scrollX, r.bottom + scrollY]; })",
+        list(selectors),
+    )
+    left, top = min(b[0] for b in boxes), min(b[1] for b in boxes)
+    right, bottom = max(b[2] for b in boxes), max(b[3] for b in boxes)
+    return {"x": left, "y": top, "width": right - left, "height": bottom - top}

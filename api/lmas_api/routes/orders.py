@@ -8,7 +8,7 @@ from fastapi import APIRouter, Header, Request, Response
 
 from lmas_api.caching import NOT_MODIFIED, versioned_json
 from lmas_api.deps import AuthDep, ServiceDep
-from lmas_api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderOut
+from lmas_api.schemas import PROBLEMS, CustomerOrders, OrderAccepted, OrderChanged, OrderOut
 
 router = APIRouter(prefix="/orders", tags=["orders"], responses=PROBLEMS)
 
@@ -47,3 +47,28 @@ def list_orders(request: Request, service: ServiceDep) -> Response:
 def get_order(order_id: str, service: ServiceDep) -> dict[str, Any]:
     """One order: its content, assemblies, planning job and status."""
     return service.order(order_id)
+
+
+@router.delete("/{order_id}", response_model=OrderChanged)
+def cancel_order(
+    order_id: str,
+    service: ServiceDep,
+    _auth: AuthDep,
+    x_operator: Annotated[str | None, Header(max_length=200)] = None,
+) -> dict[str, Any]:
+    """Cancel an order: its assemblies not begun leave the plan (re-planned live during a
+    run), the begun ones finish; recorded with who (`X-Operator`, else "api") and when."""
+    return service.cancel_order(order_id, who=x_operator or "api")
+
+
+@router.patch("/{order_id}", response_model=OrderChanged)
+def update_order(
+    order_id: str,
+    body: dict[str, Any],
+    service: ServiceDep,
+    _auth: AuthDep,
+    x_operator: Annotated[str | None, Header(max_length=200)] = None,
+) -> dict[str, Any]:
+    """Set an order's `priority` and/or `latest_finish_s`, then re-plan (a planning job);
+    recorded with who (`X-Operator`, else "api") and when."""
+    return service.update_order(order_id, body, who=x_operator or "api")

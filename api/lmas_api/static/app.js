@@ -62,6 +62,7 @@ $("order-form").addEventListener("submit", async (e) => {
       { assembly_type: $("assembly-type").value, quantity: Number($("quantity").value) }] }],
     optimization: { time_limit_s: Number($("time-limit").value) },
   };
+  if ($("live-mode").value) order.optimization.live = $("live-mode").value;
   const res = await api("POST", "/orders", order);
   if (!res.ok) return explain($("job"), res);
   job = res.data.job.id;
@@ -79,6 +80,9 @@ async function watchJob(limit) {
   if (p) text += ` · ${fmt(p.elapsed_s)} s · incumbent ${fmt(p.incumbent_s)} s · bound ` +
     `${fmt(p.bound_s)} s · gap ${p.gap === null ? "–" : (100 * p.gap).toFixed(2) + " %"} (${p.phase})`;
   if (j.result) text += ` · ${j.result.status}, makespan ${fmt(j.result.makespan_s)} s`;
+  const live = j.result && j.result.live;
+  if (live) text += ` · planned into the run: live ${live.mode}` +
+    (live.chosen !== live.mode ? ` → ${live.chosen}` : "") + `, churn ${live.churn ?? "–"}`;
   if (j.error) text += ` · ${j.error}`;
   say($("job"), text);
   $("job").dataset.status = j.status;

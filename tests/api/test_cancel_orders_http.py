@@ -7,13 +7,18 @@ from __future__ import annotations
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
-from support.server import Server, case_files, tiny_order, wait_for, wait_job
+from support.server import (
+    Server,
+    planned_tiny,
+    tiny_order,
+    wait_for,
+    wait_job,
+)
 
 
 def test_cancel_and_update_orders_during_a_run(server: Server):
     with server.client() as c:
-        assert c.put("/knowledge", json=case_files()).status_code == 200
-        wait_job(c, c.post("/orders", json=tiny_order()).json()["job"]["id"])
+        planned_tiny(c)
         assert c.put("/simulation/time", json={"time_s": 30}).status_code == 200
         for order_id in ("ORDER_2", "ORDER_3"):
             r = c.post("/orders", json=tiny_order(order_id, quantity=1))

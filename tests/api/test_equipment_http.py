@@ -7,18 +7,19 @@ from __future__ import annotations
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
-from support.server import Server, case_files, tiny_order, wait_for, wait_job
+from support.server import (
+    Server,
+    paced_tiny_run,
+    wait_for,
+    wait_job,
+)
 
 NEW_UNIT = {"id": "rt2_2", "equipment_type": "rt2", "location": [0, 0]}
 
 
 def test_equipment_changes_during_a_paced_run(server: Server):
     with server.client() as c:
-        assert c.put("/knowledge", json=case_files()).status_code == 200
-        wait_job(c, c.post("/orders", json=tiny_order()).json()["job"]["id"])
-        assert c.post("/simulation/start", json={"speed": 20}).json()["state"] == "running"
-        wait_for(lambda: c.get("/simulation").json()["time_s"] > 60)
-        before = c.get("/events", params={"limit": 10000}).json()
+        before = paced_tiny_run(c)
 
         bad = c.post("/equipment", json=NEW_UNIT | {"location": [9, 9]})
         assert bad.status_code == 422, bad.text

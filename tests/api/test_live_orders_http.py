@@ -8,16 +8,18 @@ import time
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.schedule import Schedule
-from support.server import Server, case_files, tiny_order, wait_for, wait_job
+from support.server import (
+    Server,
+    paced_tiny_run,
+    tiny_order,
+    wait_for,
+    wait_job,
+)
 
 
 def test_an_order_posted_while_a_paced_run_runs_is_executed_without_a_reset(server: Server):
     with server.client() as c:
-        assert c.put("/knowledge", json=case_files()).status_code == 200
-        wait_job(c, c.post("/orders", json=tiny_order()).json()["job"]["id"])
-        assert c.post("/simulation/start", json={"speed": 20}).json()["state"] == "running"
-        wait_for(lambda: c.get("/simulation").json()["time_s"] > 60)
-        before = c.get("/events", params={"limit": 10000}).json()
+        before = paced_tiny_run(c)
 
         t0 = time.perf_counter()
         r = c.post("/orders", json=tiny_order("ORDER_2", quantity=1))

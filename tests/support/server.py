@@ -136,6 +136,21 @@ def wait_job(client: httpx.Client, job_id: str, timeout_s: float = 60) -> dict:
     raise AssertionError(f"job {job_id} did not finish: {job}")
 
 
+def planned_tiny(client: httpx.Client) -> None:
+    """The tiny case put, its order planned (the plan in force)."""
+    assert client.put("/knowledge", json=case_files()).status_code == 200
+    wait_job(client, client.post("/orders", json=tiny_order()).json()["job"]["id"])
+
+
+def paced_tiny_run(client: httpx.Client, *, speed: float = 20, past_s: float = 60) -> list[dict]:
+    """The tiny case planned and run paced at `speed` until past `past_s`; the events so far."""
+    planned_tiny(client)
+    assert client.post("/simulation/start", json={"speed": speed}).json()["state"] == "running"
+    wait_for(lambda: client.get("/simulation").json()["time_s"] > past_s)
+    events: list[dict] = client.get("/events", params={"limit": 10000}).json()
+    return events
+
+
 def wait_for(predicate, timeout_s: float = 30, interval: float = 0.1):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

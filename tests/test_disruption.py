@@ -381,3 +381,42 @@ def test_a_station_whose_unit_is_promised_to_a_later_kept_one_takes_no_new_work(
     assert rec.executed_completion_s is not None
     snap = hms.snapshot(store)
     assert {v.state for v in snap.values() if v.kind == "OrderHolon"} == {"DONE"}
+
+
+def test_the_charge_never_holds_a_station_whose_successor_is_under_way():
+    """SH_1 ([1, 1], rt1_1) has finished its work at 100 s and dissolves at 120; SH_2 on the
+    same cell takes rt1_1 on, and rt2_1 is already travelling to it (since 90). Re-planned at
+    100 s and charged 5 s: SH_2's new work moves 5 s later, SH_1 still dissolves at 120 (held
+    longer it would keep the cell and rt1_1 from SH_2, and rt2_1 would wait on its way)."""
+    from lmas_kg.disruption.state import shifted
+    from lmas_kg.knowledge.loading import read_case
+    from lmas_kg.planning.problem import PlanningState
+    from lmas_kg.planning.schedule import PlannedMove, PlannedOperation, PlannedStation
+
+    store = KnowledgeStore()
+    load_case(store, FIXTURES / "execution_tiny")
+    case = read_case(store)
+    plan = Schedule(
+        case="tiny", status="feasible", makespan_s=250.0, lower_bound_s=None, gap=None,
+        solve_time_s=0.0, solver={},
+        stations=[
+            PlannedStation("SH_1", "ST_2", (1, 1), ["rt1_1"], 0.0, 20.0, 120.0),
+            PlannedStation("SH_2", "ST_1", (1, 1), ["rt1_1", "rt2_1"], 120.0, 150.0, 250.0),
+        ],
+        operations=[
+            PlannedOperation("AH-0-OP-X_3", "AH-0", "ORDER_1", "X_3", "SH_1", 20.0, 100.0),
+            PlannedOperation("AH-1-OP-X_1", "AH-1", "ORDER_1", "X_1", "SH_2", 150.0, 250.0),
+        ],
+        equipment_moves=[
+            PlannedMove("rt1_1", "SH_1", (0, 0), (1, 1), 0.0, 0.0),
+            PlannedMove("rt2_1", "SH_2", (0, 0), (1, 1), 90.0, 120.0),
+            PlannedMove("rt1_1", "SH_2", (1, 1), (1, 1), 120.0, 120.0),
+        ],
+    )  # fmt: skip
+    state = PlanningState.from_schedule(case, plan, 100.0)
+    assert set(state.stations) == {"SH_1", "SH_2"}  # SH_2: a unit is on its way
+    out = shifted(plan, state, 5.0)
+    stations = {s.id: s for s in out.stations}
+    assert stations["SH_1"].dissolve_s == 120.0
+    assert (stations["SH_2"].setup_start_s, stations["SH_2"].dissolve_s) == (120.0, 255.0)
+    assert {o.id: o.start_s for o in out.operations} == {"AH-0-OP-X_3": 20.0, "AH-1-OP-X_1": 155.0}

@@ -256,7 +256,11 @@ def _free_leg(
 
 
 def shifted(schedule: Schedule, state: PlanningState, charge_s: float) -> Schedule:
-    """`schedule` (planned from `state`) with everything it adds `charge_s` later."""
+    """`schedule` (planned from `state`) with everything it adds `charge_s` later. A kept
+    station dissolves later only when the plan gave it new work: one that only finishes
+    its frozen work dissolves as planned, since the next station on its cell or of its
+    units may be under way already (units travelling to it, history): holding it longer
+    would make them wait at a cell still taken."""
     out = copy.deepcopy(schedule)
     if charge_s <= 0:
         return out
@@ -269,11 +273,13 @@ def shifted(schedule: Schedule, state: PlanningState, charge_s: float) -> Schedu
         if o.id not in state.operations:
             o.start_s += charge_s
             o.end_s += charge_s
+    new_work = {o.station for o in out.operations if o.id not in state.operations}
     for s in out.stations:
-        if s.id not in state.stations:
+        kept = s.id in state.stations
+        if not kept:
             s.setup_start_s += charge_s
             s.ready_s += charge_s
-        if s.dissolve_s >= now - 1e-9:
+        if s.dissolve_s >= now - 1e-9 and (not kept or s.id in new_work):
             s.dissolve_s += charge_s
     for m in out.equipment_moves:
         if (m.equipment, m.station) not in hist_moves:

@@ -152,6 +152,9 @@ class _Floor:
             if "abandoned" not in st.plan.extra and not failed & set(st.plan.equipment)
         ]
         self.free = self._free_units(failed)
+        self.of_type: dict[str, list[str]] = {}  # equipment type -> its usable units
+        for u in self.free:
+            self.of_type.setdefault(problem.unit_by_id[u].equipment_type, []).append(u)
         self.trips = {t.id: _Trips(t.cell, t.release_s, t.speed_m_s) for t in problem.transporters}
         for tr in sorted(out.transports, key=lambda t: t.start_s):
             if tr.transporter in self.trips:
@@ -206,6 +209,8 @@ class _Floor:
             kind = self.problem.kind_by_id[kind_id]
             origin = where or self.problem.resource_area
             for cell in self.problem.cells_by_nearness(origin)[:NEAREST_CELLS]:
+                if best is not None and max(ready_s, self.t0 + kind.setup_s) + p >= best.end_s:
+                    continue  # a new station cannot end sooner than that
                 option = self._new_station(kind, cell, p, arrive)
                 if option is not None and (best is None or option.end_s < best.end_s - EPS):
                     best = option
@@ -278,13 +283,10 @@ class _Floor:
         at, trip = got
         chosen: list[tuple[str, float, float]] = []
         for etype, count in kind.needs:
-            ready = sorted(
-                (self._arrival(u, f, cell), u)
-                for u, f in self.free.items()
-                if self.problem.unit_by_id[u].equipment_type == etype
-            )
-            if len(ready) < count:
+            units = self.of_type.get(etype, [])
+            if len(units) < count:
                 return None
+            ready = sorted((self._arrival(u, cell), u) for u in units)
             chosen += [(u, arr - self._trip_s(u, cell), arr) for arr, u in ready[:count]]
         setup_start = max((arr for _, _, arr in chosen), default=self.t0)
         first = min((arr for _, _, arr in chosen), default=setup_start)
@@ -297,8 +299,8 @@ class _Floor:
         f = self.free[unit]
         return self.problem.travel_s(f.cell, cell, f.speed_m_s)
 
-    def _arrival(self, unit: str, f: _Free, cell: Cell) -> float:
-        return max(f.at_s, self.t0) + self._trip_s(unit, cell)
+    def _arrival(self, unit: str, cell: Cell) -> float:
+        return max(self.free[unit].at_s, self.t0) + self._trip_s(unit, cell)
 
     # ............................................................ commit
     def _commit(self, op: Operation, o: _Option, where: Cell | None) -> _Station:

@@ -1,0 +1,203 @@
+"""Execution at scale: does the cost of a transition stay flat as the graph grows?
+
+The cases: l3, h9 and h9's product mix multiplied by 2, 4 and 8 (every order quantity
+times the factor, same tuple, generator seed 0), each planned once (cached in the case
+folder) and executed by the holons without noise. Per case: operations, store quads at
+the end, transitions (each one guarded SPARQL update), rule queries, execution wall
+time, transitions per second, the cost per transition relative to l3's, the checker on
+the executed record, and the drift (0 without noise).
+
+Each execution runs in its own process. `--baseline DIR` runs the same cases, with the
+same plans, on the checkout in DIR too (e.g. `git -C . archive HEAD | tar -x -C
+/tmp/exec-base`), for a before/after ratio, and says whether both executed the same
+schedule.
+
+    .venv/bin/python bench/execution_scale.py [--plan-limit 30] [--cases DIR]
+        [--baseline DIR] [CASE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from lmas_kg.generator.cases import benchmark_case
+from lmas_kg.generator.generate import generate
+from lmas_kg.generator.params import GeneratorParams
+from lmas_kg.knowledge.case import Case, read_json_files
+from lmas_kg.planning.schedule import Schedule
+
+CASES = ("l3", "h9", "h9x2", "h9x4", "h9x8")
+HERE = Path(__file__).resolve()
+OUT = HERE.parent / "results" / "execution_scale.md"
+
+
+def params(name: str) -> GeneratorParams:
+    """A benchmark case, or `<case>x<factor>`: its product mix with every quantity times
+    the factor."""
+    base, _, factor = name.partition("x")
+    case = benchmark_case(base)
+    if not factor:
+        return case.params()
+    return case.params(products=tuple((t, q * int(factor)) for t, q in case.products))
+
+
+def prepare(name: str, folder: Path, plan_limit: float, threads: int) -> tuple[Path, Path]:
+    """The case folder and its plan, generated and planned once (cached in `folder`)."""
+    from lmas_kg.planning.scheduler import plan
+
+    case_dir = folder / name
+    if not case_dir.exists():
+        generate(params(name), 0, name=name).write(case_dir)
+    cached = case_dir / f"plan-{plan_limit:g}.json"
+    if not cached.exists():
+        case = Case.from_json_files(read_json_files(case_dir), name=name)
+        plan(case, time_limit_s=plan_limit, threads=threads, seed=0).write(cached)
+    return case_dir, cached
+
+
+def measure(case_dir: Path, plan_file: Path) -> dict:
+    """Execute the plan on a fresh store (run in the checkout under test)."""
+    from lmas_kg.knowledge.loading import load_case
+    from lmas_kg.knowledge.store import KnowledgeStore
+    from lmas_kg.planning.checker import check_schedule
+    from lmas_kg.service.run_case import run_schedule
+
+    case = Case.from_json_files(read_json_files(case_dir), name=case_dir.name)
+    schedule = Schedule.read(plan_file)
+    store = KnowledgeStore()
+    load_case(store, case_dir)
+    record = run_schedule(store, case, schedule)
+    executed = record.executed.to_json()
+    executed.pop("solver", None)
+    digest = hashlib.sha256(json.dumps(executed, sort_keys=True).encode()).hexdigest()
+    return {
+        "operations": len(schedule.operations),
+        "quads": record.extra["store_quads"],
+        "transitions": record.transitions,
+        "queries": record.extra["sparql_queries"],
+        "wall_s": record.wall_time_s,
+        "violations": len(check_schedule(case, record.executed)),
+        "drift_s": record.drift_s,
+        "executed_sha256": digest,
+    }
+
+
+def run_in(checkout: Path, case_dir: Path, plan_file: Path) -> dict:
+    """`measure` in a fresh process that imports `lmas_kg` from `checkout`."""
+    env = dict(os.environ, PYTHONPATH=str(checkout))
+    out = subprocess.run(
+        [sys.executable, str(HERE), "--measure", str(case_dir), str(plan_file)],
+        env=env,
+        cwd=checkout,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def with_rates(rows: list[dict]) -> list[dict]:
+    """Transitions per second and the cost per transition relative to l3's."""
+    for r in rows:
+        r["per_s"] = r["transitions"] / r["wall_s"] if r["wall_s"] else None
+    ref = next((r for r in rows if r["case"] == "l3"), None)
+    for r in rows:
+        r["cost_vs_l3"] = ref["per_s"] / r["per_s"] if ref and r["per_s"] else None
+    return rows
+
+
+def table(rows: list[dict], label: str) -> list[str]:
+    lines = [
+        f"## {label}",
+        "",
+        "| case | operations | store quads | transitions | rule queries | wall [s] "
+        "| transitions / s | cost per transition vs l3 | checker | drift [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ok = "valid" if r["violations"] == 0 else f"{r['violations']} violations"
+        lines.append(
+            f"| {r['case']} | {r['operations']} | {r['quads']:,} | {r['transitions']:,} | "
+            f"{r['queries']:,} | {r['wall_s']:.2f} | {r['per_s']:,.0f} | "
+            f"{r['cost_vs_l3']:.2f} | {ok} | {r['drift_s']:.1f} |"
+        )
+    return lines + [""]
+
+
+def report(now: list[dict], base: list[dict] | None, plan_limit: float) -> str:
+    lines = [
+        "# Execution at scale",
+        "",
+        "Generated by `bench/execution_scale.py`: l3, h9 and h9's product mix times 2, 4 and 8 "
+        f"(generator seed 0), each planned once with a {plan_limit:g} s limit, then executed "
+        "by the holons without noise, each case in its own process: every state transition "
+        "one guarded SPARQL update on the pyoxigraph store, every rule condition one SPARQL "
+        "query. Machine: 2 shared cores.",
+        "",
+        *table(now, "This checkout"),
+    ]
+    if base:
+        lines += table(base, "Baseline")
+        lines += [
+            "## Before / after",
+            "",
+            "| case | transitions / s before | after | speed-up | same executed schedule |",
+            "|---|---|---|---|---|",
+        ]
+        for a, b in zip(now, base, strict=True):
+            same = "yes" if a["executed_sha256"] == b["executed_sha256"] else "no"
+            lines.append(
+                f"| {a['case']} | {b['per_s']:,.0f} | {a['per_s']:,.0f} | "
+                f"{a['per_s'] / b['per_s']:.1f}x | {same} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("cases", nargs="*", default=list(CASES))
+    ap.add_argument("--plan-limit", type=float, default=30.0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cases-dir", help="where the cases and their plans are kept")
+    ap.add_argument("--baseline", help="another checkout to measure the same way")
+    ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--measure", nargs=2, metavar=("CASE_DIR", "PLAN"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.measure:
+        print(json.dumps(measure(Path(args.measure[0]), Path(args.measure[1]))))
+        return 0
+    folder = Path(args.cases_dir or Path(tempfile.gettempdir()) / "lmas-execution-scale")
+    folder.mkdir(parents=True, exist_ok=True)
+    here = HERE.parents[1]
+    now: list[dict] = []
+    base: list[dict] = []
+    for name in args.cases:
+        case_dir, plan_file = prepare(name, folder, args.plan_limit, args.threads)
+        now.append({"case": name} | run_in(here, case_dir, plan_file))
+        if args.baseline:
+            base.append({"case": name} | run_in(Path(args.baseline), case_dir, plan_file))
+        print(json.dumps(now[-1] | ({"baseline": base[-1]} if base else {})), flush=True)
+    with_rates(now)
+    with_rates(base)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report(now, base or None, args.plan_limit), encoding="utf-8")
+    out.with_suffix(".json").write_text(
+        json.dumps({"plan_limit_s": args.plan_limit, "cases": now, "baseline": base or None}, indent=1)
+        + "\n",
+        encoding="utf-8",
+    )
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

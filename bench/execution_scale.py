@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from lmas_kg.generator.cases import benchmark_case
 from lmas_kg.generator.generate import generate
@@ -62,9 +63,10 @@ def prepare(name: str, folder: Path, plan_limit: float, threads: int) -> tuple[P
     return case_dir, cached
 
 
-def measure(case_dir: Path, plan_file: Path) -> dict:
+def measure(case_dir: Path, plan_file: Path) -> dict[str, Any]:
     """Execute the plan on a fresh store (run in the checkout under test)."""
     from lmas_kg.knowledge.loading import load_case
+    from lmas_kg.knowledge.query_files import render_query
     from lmas_kg.knowledge.store import KnowledgeStore
     from lmas_kg.planning.checker import check_schedule
     from lmas_kg.service.run_case import run_schedule
@@ -76,7 +78,8 @@ def measure(case_dir: Path, plan_file: Path) -> dict:
     record = run_schedule(store, case, schedule)
     executed = record.executed.to_json()
     executed.pop("solver", None)
-    digest = hashlib.sha256(json.dumps(executed, sort_keys=True).encode()).hexdigest()
+    events = store.select(render_query("service/events", after="0"))
+    log = [[str(v) for v in row.values()] for row in events]
     return {
         "operations": len(schedule.operations),
         "quads": record.extra["store_quads"],
@@ -85,11 +88,16 @@ def measure(case_dir: Path, plan_file: Path) -> dict:
         "wall_s": record.wall_time_s,
         "violations": len(check_schedule(case, record.executed)),
         "drift_s": record.drift_s,
-        "executed_sha256": digest,
+        "executed_sha256": _digest(executed),
+        "events_sha256": _digest(log),
     }
 
 
-def run_in(checkout: Path, case_dir: Path, plan_file: Path) -> dict:
+def _digest(figures: object) -> str:
+    return hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()
+
+
+def run_in(checkout: Path, case_dir: Path, plan_file: Path) -> dict[str, Any]:
     """`measure` in a fresh process that imports `lmas_kg` from `checkout`."""
     env = dict(os.environ, PYTHONPATH=str(checkout))
     out = subprocess.run(
@@ -100,10 +108,11 @@ def run_in(checkout: Path, case_dir: Path, plan_file: Path) -> dict:
         capture_output=True,
         text=True,
     )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    figures: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return figures
 
 
-def with_rates(rows: list[dict]) -> list[dict]:
+def with_rates(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Transitions per second and the cost per transition relative to l3's."""
     for r in rows:
         r["per_s"] = r["transitions"] / r["wall_s"] if r["wall_s"] else None
@@ -113,7 +122,7 @@ def with_rates(rows: list[dict]) -> list[dict]:
     return rows
 
 
-def table(rows: list[dict], label: str) -> list[str]:
+def table(rows: list[dict[str, Any]], label: str) -> list[str]:
     lines = [
         f"## {label}",
         "",
@@ -128,10 +137,10 @@ def table(rows: list[dict], label: str) -> list[str]:
             f"{r['queries']:,} | {r['wall_s']:.2f} | {r['per_s']:,.0f} | "
             f"{r['cost_vs_l3']:.2f} | {ok} | {r['drift_s']:.1f} |"
         )
-    return lines + [""]
+    return [*lines, ""]
 
 
-def report(now: list[dict], base: list[dict] | None, plan_limit: float) -> str:
+def report(now: list[dict[str, Any]], base: list[dict[str, Any]] | None, plan_limit: float) -> str:
     lines = [
         "# Execution at scale",
         "",
@@ -148,14 +157,15 @@ def report(now: list[dict], base: list[dict] | None, plan_limit: float) -> str:
         lines += [
             "## Before / after",
             "",
-            "| case | transitions / s before | after | speed-up | same executed schedule |",
-            "|---|---|---|---|---|",
+            "| case | transitions / s before | after | speed-up | same executed schedule "
+            "| same event log |",
+            "|---|---|---|---|---|---|",
         ]
         for a, b in zip(now, base, strict=True):
-            same = "yes" if a["executed_sha256"] == b["executed_sha256"] else "no"
+            same = ["yes" if a[k] == b[k] else "no" for k in ("executed_sha256", "events_sha256")]
             lines.append(
                 f"| {a['case']} | {b['per_s']:,.0f} | {a['per_s']:,.0f} | "
-                f"{a['per_s'] / b['per_s']:.1f}x | {same} |"
+                f"{a['per_s'] / b['per_s']:.1f}x | {same[0]} | {same[1]} |"
             )
         lines.append("")
     return "\n".join(lines)
@@ -177,8 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path(args.cases_dir or Path(tempfile.gettempdir()) / "lmas-execution-scale")
     folder.mkdir(parents=True, exist_ok=True)
     here = HERE.parents[1]
-    now: list[dict] = []
-    base: list[dict] = []
+    now: list[dict[str, Any]] = []
+    base: list[dict[str, Any]] = []
     for name in args.cases:
         case_dir, plan_file = prepare(name, folder, args.plan_limit, args.threads)
         now.append({"case": name} | run_in(here, case_dir, plan_file))
@@ -191,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(report(now, base or None, args.plan_limit), encoding="utf-8")
     out.with_suffix(".json").write_text(
-        json.dumps({"plan_limit_s": args.plan_limit, "cases": now, "baseline": base or None}, indent=1)
+        json.dumps(
+            {"plan_limit_s": args.plan_limit, "cases": now, "baseline": base or None}, indent=1
+        )
         + "\n",
         encoding="utf-8",
     )

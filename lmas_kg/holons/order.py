@@ -14,7 +14,7 @@ from collections.abc import Iterable
 
 from lmas_kg.holons import part
 from lmas_kg.holons.bus import PlannedTimeReached, ProcessingDone, StateChanged
-from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.context import HolonSystem, LocalOperation
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge.query_files import bound, dbl, iri, iris
 
@@ -34,14 +34,44 @@ def next_unstarted(system: HolonSystem, ops: Iterable[str]) -> list[str]:
     return []
 
 
+def may_start(system: HolonSystem, op: LocalOperation) -> bool:
+    """A cheap pre-check of four of `order_ready_operations.rq`'s conditions, from the local
+    schedule and the states the writer last wrote (a holon it has not written yet is left to
+    the query): the planned start reached, the station IDLE, the sub-assembly IDLE, the
+    order holon PLANNED or IN_PROCESS."""
+    current = system.writer.current
+    return (
+        op.start <= system.now + EPS
+        and current.get(op.station_holon, STATION_IDLE) == STATION_IDLE
+        and current.get(op.sub_holon, SUB_IDLE) == SUB_IDLE
+        and current.get(op.order_holon, ORDER_PLANNED) in (ORDER_PLANNED, ORDER_IN_PROCESS)
+    )
+
+
+def candidate_row(op: LocalOperation) -> str:
+    """One row of `order_ready_operations.rq`'s `$candidates`: the operation and its
+    neighbours as the local schedule names them."""
+    terms = (
+        op.iri, op.station, op.cell, op.station_holon,
+        op.assembly, op.sub, op.sub_holon, op.order_holon,
+    )  # fmt: skip
+    return f"({iris(terms)})"
+
+
 def try_start(system: HolonSystem, candidates: Iterable[str]) -> None:
-    held = system.held_stations
+    held, ops = system.held_stations, system.local.ops
     todo = [
-        c for c in candidates if c not in system.started and system.local.ops[c].station not in held
+        c
+        for c in candidates
+        if c not in system.started and ops[c].station not in held and may_start(system, ops[c])
     ]
     if not todo:
         return
-    rows = system.select("order_ready_operations", candidates=iris(todo), now=dbl(system.now + EPS))
+    rows = system.select(
+        "order_ready_operations",
+        candidates=" ".join(candidate_row(ops[c]) for c in todo),
+        now=dbl(system.now + EPS),
+    )
     for row in rows:
         start_operation(system, bound(row, "op"))
 
@@ -88,10 +118,13 @@ def finish_operation(system: HolonSystem, op_iri: str) -> None:
             system.fire(holon, "equipment", "SETUP", f"{op.id} done", expected="IN_PROCESS")
         else:
             part.assemble(system, holon, op.id)
-    if system.ask("assembly_done", assembly=iri(op.assembly)):
+    ops = system.local.assembly_ops[op.assembly]
+    if all(o in system.started for o in ops) and system.ask(
+        "assembly_done", assembly=iri(op.assembly)
+    ):
         system.fire(op.sub_holon, "sub-assembly", "ASSEMBLED", f"assemble(): {op.id} was the last")
         system.fire(op.order_holon, "order", "DONE", f"all operations done ({op.id} last)")
-    try_start(system, next_unstarted(system, system.local.assembly_ops[op.assembly]))
+    try_start(system, next_unstarted(system, ops))
 
 
 def register(system: HolonSystem) -> None:

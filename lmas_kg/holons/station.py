@@ -45,6 +45,11 @@ def setup_done(system: HolonSystem, station: str) -> None:
 
 def try_dissolve(system: HolonSystem, station: str) -> None:
     st = system.local.stations[station]
+    if (
+        st.dissolve > system.now + EPS
+        or system.writer.current.get(st.holon, STATION_IDLE) != STATION_IDLE
+    ):
+        return  # cheap pre-check of two of the rule's conditions (as the writer last wrote)
     now = dbl(system.now + EPS)
     if not system.ask("station_can_dissolve", station=iri(station), holon=iri(st.holon), now=now):
         return

@@ -16,18 +16,35 @@ from lmas_kg.knowledge.query_files import dbl, iri
 EPS = 1e-9
 SUB_IDLE = state_iri("sub-assembly", "IDLE")
 SUB_PAUSED = state_iri("sub-assembly", "PAUSED")
+EQUIPMENT_IDLE = state_iri("equipment", "IDLE")
 ORDER_PLANNED = state_iri("order", "PLANNED")
 ORDER_IN_PROCESS = state_iri("order", "IN_PROCESS")
 
 
 def try_transport(system: HolonSystem, transport: str) -> None:
-    if transport in system.started or system.local.transports[transport].start > system.now + EPS:
-        return
-    rows = system.select("transport_ready", transport=iri(transport), now=dbl(system.now + EPS))
-    if not rows:
+    local, current = system.local, system.writer.current
+    t = local.transports[transport]
+    if (
+        transport in system.started
+        or t.start > system.now + EPS
+        or current.get(t.unit_holon, EQUIPMENT_IDLE) != EQUIPMENT_IDLE
+        or current.get(t.sub_holon, SUB_IDLE) != SUB_IDLE
+    ):
+        return  # cheap pre-check of three of the rule's conditions (as the writer last wrote)
+    ready = system.ask(
+        "transport_ready",
+        transport=iri(transport),
+        unit=iri(t.unit),
+        unitHolon=iri(t.unit_holon),
+        sub=iri(t.sub),
+        subHolon=iri(t.sub_holon),
+        assembly=iri(t.assembly),
+        orderHolon=iri(local.ops[local.assembly_ops[t.assembly][0]].order_holon),
+        now=dbl(system.now + EPS),
+    )
+    if not ready:
         return
     system.started.add(transport)
-    t = system.local.transports[transport]
     assembly = t.assembly.rsplit("/", 1)[-1]
     system.fire(
         t.unit_holon,

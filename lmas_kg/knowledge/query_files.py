@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Iterable
+from functools import cache
 
 import pyoxigraph as ox
 
@@ -44,8 +45,42 @@ def text(value: str) -> str:
 def render_query(path: str, **params: str) -> str:
     """The text of `queries/<path>.rq` (e.g. `disruption/supersede`) with its `$parameters`
     bound."""
-    body = query(f"{path}.rq")
-    return _PARAM.sub(lambda m: params.get(m.group(1), m.group(0)), body)
+    return _template(path).format_map(_Params(params))
+
+
+class _Params(dict[str, str]):
+    """The parameters given; one not given stays the variable `$name`."""
+
+    def __missing__(self, name: str) -> str:
+        return "$" + name
+
+
+@cache
+def _template(path: str) -> str:
+    """A query file made compact and turned once into a format string (`$name` -> `{name}`):
+    the holons render one for every transition and rule check, and a substitution by regular
+    expression per render cost more than some of the queries."""
+    body = compact(query(f"{path}.rq")).replace("{", "{{").replace("}", "}}")
+    return _PARAM.sub(lambda m: "{" + m.group(1) + "}", body)
+
+
+# what `compact` keeps whole (IRIs, strings: long ones first), then a run of white space and
+# comments (group 1)
+_TOKEN = re.compile(
+    r'<[^<>"{}|^`\\\x00-\x20]*>'
+    r'|"""(?:[^"\\]|\\.|"(?!""))*"""'
+    r"|'''(?:[^'\\]|\\.|'(?!''))*'''"
+    r'|"(?:[^"\\\n]|\\.)*"'
+    r"|'(?:[^'\\\n]|\\.)*'"
+    r"|((?:\s|#[^\n]*)+)"
+)
+
+
+def compact(sparql: str) -> str:
+    """`sparql` without its comments, each run of white space one space (none inside an IRI
+    or a string changed): the same query, which Oxigraph parses in about half the time (its
+    parser spends as long on a file's comment as on the query it explains)."""
+    return _TOKEN.sub(lambda m: m.group(0) if m.group(1) is None else " ", sparql).strip()
 
 
 def value(term: ox.NamedNode | ox.BlankNode | ox.Literal | None) -> str | None:

@@ -354,12 +354,28 @@ def replan_now(
     stability_weight_s: float = 0.0,
 ) -> LiveOutcome:
     """A live re-plan of an execution that stands while the planner works (the CLI, a run
-    stepped as fast as possible): planned from now, charged `charge_s` (default
-    `charge_factor` x the planning wall time) on the simulated clock."""
-    taken = capture(ex, case, mode, ex.now, stability_weight_s)
+    stepped as fast as possible): charged `charge_s` (default `charge_factor` x the
+    planning wall time) on the simulated clock. It plans from a commit time that already
+    leaves the planner that charge (`charge_factor` x its time limit when the charge is
+    the wall time), so the plan is put in force as planned; only what the planner takes
+    beyond it moves the new work later (`state.shifted`)."""
+    ahead = charge_s if charge_s is not None else charge_factor * time_limit_s
+    taken = capture(ex, case, mode, ex.now + ahead, stability_weight_s)
     raw, wall = solve(case, taken, time_limit_s=time_limit_s, threads=threads, seed=seed)
     charge = charge_s if charge_s is not None else charge_factor * wall
     return commit(ex, case, taken, raw, wall_s=wall, charge_s=charge)
+
+
+def standing_charge_s(
+    running: bool, speed: float | None, charge_factor: float, wall_s: float
+) -> float:
+    """The simulated seconds a run that stood `wall_s` for the planner is charged: none when
+    paused, what the clock would have run when paced, `charge_factor` x the wall time when
+    stepped as fast as possible. With the planner's time limit for `wall_s`: how far ahead
+    of now such a re-plan commits (see `replan_now`)."""
+    if not running:
+        return 0.0
+    return wall_s * speed if speed is not None else charge_factor * wall_s
 
 
 def churn(before: Schedule, after: Schedule, frozen: Collection[str]) -> int:
@@ -430,10 +446,14 @@ class LiveReplanner:
                     if ex is None or not ex.configured or ex.finished:
                         return None
                     speed = sim.speed or 0.0
-                    ahead = 0.0 if stand else time_limit_s * margin * speed
-                    commit_s = ex.now if stand else sim.now() + ahead
-                    taken = capture(ex, case, mode, commit_s, stability_weight_s)
                     running = sim.state == "running"
+                    if not stand:
+                        commit_s = sim.now() + time_limit_s * margin * speed
+                    else:  # leave the planner what it will be charged (see replan_now)
+                        ahead = standing_charge_s(running, sim.speed, self._charge_factor,
+                                                  time_limit_s)  # fmt: skip
+                        commit_s = ex.now + ahead
+                    taken = capture(ex, case, mode, commit_s, stability_weight_s)
                 raw, wall = solve(
                     case, taken, time_limit_s=time_limit_s, threads=threads, progress=progress
                 )
@@ -449,8 +469,8 @@ class LiveReplanner:
                         margin *= 2
                         continue
                     charge = 0.0
-                    if running and stand:  # the clock stood for the planner: charge it
-                        charge = wall * speed if paced else self._charge_factor * wall
+                    if stand:  # the clock stood for the planner: charge it
+                        charge = standing_charge_s(running, sim.speed, self._charge_factor, wall)
                     outcome = commit(ex, case, taken, raw, wall_s=wall, charge_s=charge)
                     if outcome.plan is not None:
                         sim.plan_replaced(outcome.plan)

@@ -51,6 +51,7 @@ from lmas_kg.service.live_replan import (
     commit,
     solve,
     stability_weight,
+    standing_charge_s,
 )
 from lmas_kg.service.live_simulation import Simulation
 from lmas_kg.service.orders import Orders
@@ -411,13 +412,14 @@ class OrderChanges:
         """Plan `case` from now while the run stands (`held` by the caller), then, under the
         lock, record the cancel and put the plan in force, charged as the planning queue's
         standing attempt is; `Conflict` (nothing changed) when no plan is found."""
-        sim = self._simulation
+        sim, config = self._simulation, self._config
+        limit = min(case.orders.optimization.time_limit_s, config.live_time_limit_s)
         with sim.lock:
             weight = stability_weight(case.orders.optimization.extra)
-            taken = capture(ex, case, CANCEL_MODE, ex.now, weight)
             running, speed = sim.state == "running", sim.speed
-        limit = min(case.orders.optimization.time_limit_s, self._config.plan_time_limit_s)
-        raw, wall = solve(case, taken, time_limit_s=limit, threads=self._config.plan_threads)
+            ahead = standing_charge_s(running, speed, config.live_charge_factor, limit)
+            taken = capture(ex, case, CANCEL_MODE, ex.now + ahead, weight)
+        raw, wall = solve(case, taken, time_limit_s=limit, threads=config.plan_threads)
         with sim.lock:
             if sim.execution is not ex or id(ex.system) != taken.system_id or not raw.operations:
                 raise Conflict(
@@ -425,10 +427,7 @@ class OrderChanges:
                     f"No plan without the assemblies of {cancel.order} was found "
                     f"({raw.status}); nothing was changed.",
                 )
-            charge = 0.0
-            if running:  # the clock stood for the planner: charge it
-                factor = self._config.live_charge_factor
-                charge = wall * speed if speed is not None else factor * wall
+            charge = standing_charge_s(running, speed, config.live_charge_factor, wall)
             record_cancel(self._store, cancel, who, ex.now)
             outcome = commit(ex, case, taken, raw, wall_s=wall, charge_s=charge)
             close_cancelled(ex.system, cancel.order, who)

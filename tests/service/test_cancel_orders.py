@@ -74,7 +74,8 @@ def test_a_cancel_before_anything_of_the_order_began_removes_it(one_more):
     assert holon.state == "CANCELLED"
     _, cancel = record.extra["live_replans"]
     assert cancel["cancel"] == "ORDER_2" and cancel["removed"] == ["AH-2"] and not cancel["kept"]
-    assert cancel["mode"] == "replan" and cancel["commit_s"] == pytest.approx(40.0, abs=0.01)
+    # planned from 40 s + the 5 s the run stands for the planner
+    assert cancel["mode"] == "replan" and cancel["commit_s"] == pytest.approx(45.0, abs=0.01)
     assert record.executed_completion_s < one_more.executed_completion_s  # less to do
     (change,) = changes(store, "ORDER_2")
     assert change["kind"] == "cancel" and change["who"] == "cli"

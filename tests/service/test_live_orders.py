@@ -60,8 +60,10 @@ def test_an_order_during_the_run_is_planned_from_the_state(without_orders, t, wh
     audit(store, record, without_orders, t)
     (replan,) = record.extra["live_replans"]
     assert replan["orders"] == ["ORDER_2"] and replan["mode"] == "replan"
-    assert replan["commit_s"] == pytest.approx(t, abs=0.01)
-    assert replan["charge_s"] == pytest.approx(5.0, abs=0.01)
+    # the run stands while the planner works, charged 5 s: planned from t + 5 s, so the plan
+    # is put in force as planned (nothing left to shift)
+    assert replan["commit_s"] == pytest.approx(t + 5.0, abs=0.01)
+    assert replan["charge_s"] == 0.0
     assert isinstance(replan["churn"], int)
     # nothing new starts before the planner's time is over
     new = [o for o in record.executed.operations if o.assembly == "AH-2"]

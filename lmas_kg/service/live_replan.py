@@ -70,6 +70,7 @@ INSERT = "insert"
 APPEND = "append"
 AUTO = "auto"
 LIVE_MODES = (REPLAN, INSERT, APPEND, AUTO)
+PLANNER_SHARE = 0.85  # of a live re-plan's time limit given to the planner itself
 CHURN_SHIFT_S = CHANGE_SHIFT_S  # a start moved by more than this is a change
 ORDERS_FILE = "customer_order.json"
 
@@ -247,19 +248,21 @@ def solve(
     from lmas_kg.planning.scheduler import plan  # the solvers load when first needed
 
     t0 = time.perf_counter()
-    if taken.mode == INSERT:
-        return inserted(case, taken, taken.commit_s), time.perf_counter() - t0
+    by_insert = inserted(case, taken, taken.commit_s) if taken.mode in (INSERT, AUTO) else None
+    if by_insert is not None and taken.mode == INSERT:
+        return by_insert, time.perf_counter() - t0
+    budget = PLANNER_SHARE * time_limit_s - (time.perf_counter() - t0)  # the rest: overshoot
     raw = plan(
         case,
-        time_limit_s=time_limit_s,
+        time_limit_s=max(0.5, budget),
         threads=threads,
         state=taken.state,
         seed=seed,
         progress=progress,
         bounds=False,  # the factory waits for the plan, not for a proof of its quality
     )
-    if taken.mode == AUTO:
-        raw = better_of(case, taken, inserted(case, taken, taken.commit_s), raw)
+    if by_insert is not None:
+        raw = better_of(case, taken, by_insert, raw)
     return raw, time.perf_counter() - t0
 
 

@@ -10,9 +10,9 @@ the executed record, and the drift (0 without noise).
 Each execution runs in its own process. `--baseline DIR` runs the same cases, with the
 same plans, on the checkout in DIR too (e.g. `git -C . archive HEAD | tar -x -C
 /tmp/exec-base`), for a before/after ratio, and says whether both executed the same
-schedule.
+schedule and wrote the same event log.
 
-    .venv/bin/python bench/execution_scale.py [--plan-limit 30] [--cases DIR]
+    .venv/bin/python bench/execution_scale.py [--plan-limit 30] [--cases-dir DIR]
         [--baseline DIR] [CASE ...]
 """
 
@@ -93,6 +93,38 @@ def measure(case_dir: Path, plan_file: Path) -> dict[str, Any]:
     }
 
 
+def plain_loop(quads: int, loops: int = 5000) -> float:
+    """The machine's speed: one SELECT and one guarded DELETE/INSERT of a state, per second,
+    on a bare pyoxigraph store of `quads` quads (the floor a transition is measured
+    against; the same at 10 k and 100 k quads)."""
+    import time
+
+    import pyoxigraph as ox
+
+    store = ox.Store()
+    g, p = ox.NamedNode("https://example.org/g"), ox.NamedNode("https://example.org/p")
+    store.extend(
+        ox.Quad(ox.NamedNode(f"https://example.org/s{i}"), p, ox.Literal(str(i)), g)
+        for i in range(quads)
+    )
+    h, state = "<https://example.org/h>", "<https://example.org/state>"
+    store.update(f"INSERT DATA {{ GRAPH {g} {{ {h} {state} <https://example.org/A> }} }}")
+    select = f"SELECT ?s WHERE {{ GRAPH {g} {{ {h} {state} ?s }} }}"
+    t0 = time.perf_counter()
+    for i in range(loops):
+        old, new = ("A", "B") if i % 2 == 0 else ("B", "A")
+        solutions = store.query(select)
+        assert isinstance(solutions, ox.QuerySolutions)
+        list(solutions)
+        was, now = f"<https://example.org/{old}>", f"<https://example.org/{new}>"
+        store.update(
+            f"DELETE {{ GRAPH {g} {{ {h} {state} {was} }} }} "
+            f"INSERT {{ GRAPH {g} {{ {h} {state} {now} }} }} "
+            f"WHERE {{ GRAPH {g} {{ {h} {state} {was} }} }}"
+        )
+    return loops / (time.perf_counter() - t0)
+
+
 def _digest(figures: object) -> str:
     return hashlib.sha256(json.dumps(figures, sort_keys=True).encode()).hexdigest()
 
@@ -140,7 +172,12 @@ def table(rows: list[dict[str, Any]], label: str) -> list[str]:
     return [*lines, ""]
 
 
-def report(now: list[dict[str, Any]], base: list[dict[str, Any]] | None, plan_limit: float) -> str:
+def report(
+    now: list[dict[str, Any]],
+    base: list[dict[str, Any]] | None,
+    plan_limit: float,
+    machine: dict[str, float],
+) -> str:
     lines = [
         "# Execution at scale",
         "",
@@ -149,6 +186,11 @@ def report(now: list[dict[str, Any]], base: list[dict[str, Any]] | None, plan_li
         "by the holons without noise, each case in its own process: every state transition "
         "one guarded SPARQL update on the pyoxigraph store, every rule condition one SPARQL "
         "query. Machine: 2 shared cores.",
+        "",
+        "The machine's speed during the run, for scale: a plain pyoxigraph loop of one SELECT "
+        "and one guarded DELETE/INSERT ran "
+        + ", ".join(f"{v:,.0f} times a second at {int(k):,} quads" for k, v in machine.items())
+        + ".",
         "",
         *table(now, "This checkout"),
     ]
@@ -197,16 +239,18 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(now[-1] | ({"baseline": base[-1]} if base else {})), flush=True)
     with_rates(now)
     with_rates(base)
+    machine = {str(n): plain_loop(n) for n in (10_000, 100_000)}
+    print("plain loop / s:", {k: round(v) for k, v in machine.items()})
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(report(now, base or None, args.plan_limit), encoding="utf-8")
-    out.with_suffix(".json").write_text(
-        json.dumps(
-            {"plan_limit_s": args.plan_limit, "cases": now, "baseline": base or None}, indent=1
-        )
-        + "\n",
-        encoding="utf-8",
-    )
+    out.write_text(report(now, base or None, args.plan_limit, machine), encoding="utf-8")
+    figures = {
+        "plan_limit_s": args.plan_limit,
+        "plain_loop_per_s": machine,
+        "cases": now,
+        "baseline": base or None,
+    }
+    out.with_suffix(".json").write_text(json.dumps(figures, indent=1) + "\n", encoding="utf-8")
     print(f"wrote {out}")
     return 0
 

@@ -200,7 +200,7 @@ def part2(args: Any, work: Path) -> dict[str, Any]:
 
 
 def _post_orders(url: str, args: Any, types: list[str], schedule: Schedule) -> dict[str, Any]:
-    posts, in_force, makespans = [], [], []
+    posts, in_force, makespans, lives = [], [], [], []
     with httpx.Client(base_url=url, timeout=120) as c:
         body = {"case": args.service_case, "seed": 0}
         c.post("/knowledge/generate", json=body).raise_for_status()
@@ -225,6 +225,11 @@ def _post_orders(url: str, args: Any, types: list[str], schedule: Schedule) -> d
             if j["status"] != "done" or not j["result"].get("live"):
                 raise RuntimeError(f"order {i}: job {j['status']}: {j.get('error')}")
             makespans.append(j["result"]["makespan_s"])
+            live = j["result"]["live"]
+            seen = {k: live.get(k) for k in ("chosen", "attempts", "planning_wall_s")}
+            seen |= {k: j[k][11:23] for k in ("created_at", "started_at", "finished_at")}
+            lives.append(seen)
+            print(f"order {i}: POST {posts[-1]:.3f} s, in force {in_force[-1]:.2f} s, {seen}")
             time.sleep(rng.expovariate(1 / args.service_gap_s))
         sim = c.get("/simulation").json()
     return {
@@ -234,6 +239,7 @@ def _post_orders(url: str, args: Any, types: list[str], schedule: Schedule) -> d
         "post_s": posts,
         "in_force_s": in_force,
         "makespans": makespans,
+        "live": lives,
         "simulation_state": sim.get("state"),
     }
 

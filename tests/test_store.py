@@ -194,3 +194,47 @@ def test_a_waiting_thread_wakes_on_a_write_and_times_out_without_one():
     assert seen[0][0] == before + 1
     assert seen[0][1] - written < 1.0  # woken by the write, not by the timeout
     assert store.wait_for_change(before, 30) == before + 1  # passed already: no wait
+
+
+KG = f"<{ns.KNOWLEDGE_GRAPH}>"
+EXECUTION = f"<{ns.EXECUTION_GRAPH}>"
+
+
+@pytest.mark.parametrize(
+    ("update", "touches"),
+    [
+        (f"INSERT DATA {{ GRAPH {KG} {{ <urn:a> <urn:b> 1 }} }}", True),
+        (f"INSERT DATA {{ GRAPH {EXECUTION} {{ <urn:a> <urn:b> 'ALL GRAPH named' }} }}", False),
+        (f"DROP SILENT GRAPH {EXECUTION}", False),
+        ("INSERT DATA { <urn:a> <urn:b> 1 }", False),  # the default graph
+        ("DELETE WHERE { GRAPH ?g { <urn:a> ?p ?o } }", True),
+        ("DROP ALL", True),
+        ("CLEAR NAMED", True),
+        (f"WITH {EXECUTION} DELETE {{ ?s ?p ?o }} WHERE {{ ?s ?p ?o }}", True),
+        ("INSERT DATA { GRAPH flermo:other { <urn:a> <urn:b> 1 } }", True),  # not read here
+    ],
+)
+def test_the_knowledge_version_moves_on_every_write_that_may_touch_the_case(update, touches):
+    store = KnowledgeStore(load_ontology=False)
+    before, version = store.knowledge_version, store.version
+    store.update(update)
+    assert store.version == version + 1
+    assert store.knowledge_version == before + touches
+
+
+def test_the_case_read_follows_every_change_of_the_knowledge_graph():
+    from lmas_kg.knowledge.loading import load_case, read_case
+    from support.paths import FIXTURES
+
+    store = KnowledgeStore()
+    load_case(store, FIXTURES / "execution_tiny")
+    first = read_case(store)
+    assert read_case(store) is first  # memoised: nothing wrote the case
+    store.update(f"INSERT DATA {{ GRAPH {EXECUTION} {{ <urn:a> <urn:b> 1 }} }}")
+    assert read_case(store) is first
+    store.update(
+        f"DELETE {{ GRAPH {KG} {{ ?o flermo:priority ?p }} }} "
+        f"INSERT {{ GRAPH {KG} {{ ?o flermo:priority 7 }} }} "
+        f"WHERE {{ GRAPH {KG} {{ ?o a flermo:CustomerOrder ; flermo:priority ?p }} }}"
+    )
+    assert read_case(store).orders.orders[0].priority == 7

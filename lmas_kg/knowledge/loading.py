@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
 import re
 import threading
 from collections.abc import Mapping
@@ -52,11 +51,11 @@ def load_case(store: KnowledgeStore, case: Path | str | Mapping[str, Any] | Case
 def read_case(store: KnowledgeStore, *, name: str = "case") -> Case:
     """The case the knowledge graph holds (`LookupError` when none is loaded).
 
-    Memoised by the graph's content (a digest of its N-Triples, a fifth of the cost of
-    reading it): the service reads the case on every order, command and view while the
-    execution writes elsewhere. A `Case` is immutable, so one object serves every caller."""
-    text = store.dump_graph(ns.KNOWLEDGE_GRAPH, ox.RdfFormat.N_TRIPLES)
-    key = (hashlib.blake2b(text, digest_size=16).digest(), name)
+    Memoised per store and `knowledge_version` (which moves on every write that may touch
+    the knowledge graph): the service reads the case on every order, command and view while
+    the execution writes elsewhere. A `Case` is immutable, so one object serves every
+    caller."""
+    key = (store.changes_id, store.knowledge_version, name)
     with _READ_LOCK:
         case = _READ.get(key)
         if case is not None:
@@ -71,7 +70,7 @@ def read_case(store: KnowledgeStore, *, name: str = "case") -> Case:
     return case
 
 
-_READ: collections.OrderedDict[tuple[bytes, str], Case] = collections.OrderedDict()
+_READ: collections.OrderedDict[tuple[int, int, str], Case] = collections.OrderedDict()
 _READ_KEPT = 8  # cases remembered (a test process loads many)
 _READ_LOCK = threading.Lock()
 

@@ -29,6 +29,22 @@ Object = ox.NamedNode | ox.BlankNode | ox.Literal | ox.Triple
 
 
 _DECLARES = re.compile(r"\s*(PREFIX|BASE)\b", re.IGNORECASE)
+_NAMED_GRAPH = re.compile(r"\bGRAPH\s*<([^>]*)>", re.IGNORECASE)
+# a write naming its graphs otherwise, or all of them: it may touch any graph
+_ANY_GRAPH = re.compile(r"\bGRAPH(?!\s*<)|\b(ALL|DEFAULT|NAMED|WITH|USING|LOAD)\b", re.IGNORECASE)
+
+
+_IRI = re.compile(r"<[^<>\s]*>")
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"|\'(?:[^\'\\]|\\.)*\'')
+
+
+def _may_touch_knowledge(sparql: str) -> bool:
+    """Whether an update may write the knowledge graph: it names it, or names its graphs in
+    a way not read here (outside its IRIs and strings). One naming only other graphs
+    explicitly (`GRAPH <iri>`), or none (the default graph), cannot."""
+    if ns.KNOWLEDGE_GRAPH in _NAMED_GRAPH.findall(sparql):
+        return True
+    return bool(_ANY_GRAPH.search(_IRI.sub("<>", _STRING.sub('""', sparql))))
 
 
 class StoreError(RuntimeError):
@@ -41,13 +57,15 @@ class _Changes:
 
     def __init__(self) -> None:
         self.version = 0
+        self.knowledge_version = 0
         self.changed_at = time.time()
         # its own lock, not `write_lock`: a waiter must not queue behind a long write
         self.condition = threading.Condition(threading.Lock())
 
-    def note(self) -> None:
+    def note(self, knowledge: bool = True) -> None:
         with self.condition:
             self.version += 1
+            self.knowledge_version += knowledge
             self.changed_at = time.time()
             self.condition.notify_all()
 
@@ -89,6 +107,17 @@ class KnowledgeStore:
     def version(self) -> int:
         """How many writes have been applied: it moves on every change, never on a read."""
         return self._changes.version
+
+    @property
+    def changes_id(self) -> int:
+        """Which store the versions count (the same for its units of work)."""
+        return id(self._changes)
+
+    @property
+    def knowledge_version(self) -> int:
+        """How many writes may have changed the knowledge graph (the case): it moves on each,
+        and on any write it cannot tell (`_may_touch_knowledge`), never on a read."""
+        return self._changes.knowledge_version
 
     @property
     def changed_at(self) -> float:
@@ -157,16 +186,21 @@ class KnowledgeStore:
         if not self._stage(sparql):
             with self.write_lock:
                 self._store.update(ns.SPARQL_PREFIXES + "\n" + sparql)
-                self._changes.note()
+                self._changes.note(_may_touch_knowledge(sparql))
 
     def add_quads(self, quads: Iterable[ox.Quad]) -> None:
         """Add quads in one transaction."""
         if self._staged is not None:
             self._stage(_insert_data(quads))
             return
+        quads = list(quads)
+        knowledge = any(
+            not isinstance(q.graph_name, ox.NamedNode) or q.graph_name.value == ns.KNOWLEDGE_GRAPH
+            for q in quads
+        )
         with self.write_lock:
-            self._store.extend(list(quads))
-            self._changes.note()
+            self._store.extend(quads)
+            self._changes.note(knowledge)
 
     def replace_graph(self, graph: str, triples: Iterable[ox.Triple]) -> None:
         """Replace the content of a named graph by `triples`, in one transaction."""
@@ -175,7 +209,7 @@ class KnowledgeStore:
         if not self._stage(sparql):
             with self.write_lock:
                 self._store.update(sparql)
-                self._changes.note()
+                self._changes.note(graph == ns.KNOWLEDGE_GRAPH)
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[KnowledgeStore]:

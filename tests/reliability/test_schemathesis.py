@@ -61,7 +61,9 @@ def test_schemathesis_finds_no_5xx_and_every_response_matches_the_schema(tmp_pat
             "--checks",
             "all",
             "--exclude-checks",
-            "positive_data_acceptance",
+            # DELETE /orders/{id} cancels an order: the order stays readable, CANCELLED
+            # with its change record (docs/service.md), as a cancelled order does in a MES
+            "positive_data_acceptance,use_after_free",
             "--exclude-path",
             "/knowledge/generate",
             "--exclude-path",  # an event stream does not end: no answer to check

@@ -52,10 +52,10 @@ from lmas_kg.disruption.state import (
     withheld,
 )
 from lmas_kg.holons import equipment as equipment_rules
-from lmas_kg.knowledge.case import Case
+from lmas_kg.knowledge.case import ORDERS_FILE, Case
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 from lmas_kg.planning.geometry import as_cell
-from lmas_kg.planning.objective import CHANGE_SHIFT_S
+from lmas_kg.planning.objective import CHANGE_SHIFT_S, MAKESPAN
 from lmas_kg.planning.problem import PlanningState
 from lmas_kg.planning.progress import ProgressCallback
 from lmas_kg.planning.schedule import PlannedStation, Schedule
@@ -72,7 +72,6 @@ AUTO = "auto"
 LIVE_MODES = (REPLAN, INSERT, APPEND, AUTO)
 PLANNER_SHARE = 0.85  # of a live re-plan's time limit given to the planner itself
 CHURN_SHIFT_S = CHANGE_SHIFT_S  # a start moved by more than this is a change
-ORDERS_FILE = "customer_order.json"
 
 
 def live_mode(optimization_extra: dict[str, Any], default: str) -> str:
@@ -85,7 +84,12 @@ def stability_weight(optimization_extra: dict[str, Any], default: float = 0.0) -
     """The seconds of makespan a change of the running plan costs a `replan`
     (`optimization.stability_weight_s`), else `default`."""
     w = optimization_extra.get("stability_weight_s", default)
-    return float(w) if isinstance(w, int | float) and not isinstance(w, bool) else default
+    return float(w) if _is_weight(w) else default
+
+
+def _is_weight(w: Any) -> bool:
+    """A stability weight: seconds, a number >= 0 (not a boolean)."""
+    return isinstance(w, int | float) and not isinstance(w, bool) and w >= 0
 
 
 def check_live_mode(content: Any, source: str = ORDERS_FILE) -> None:
@@ -99,7 +103,7 @@ def check_live_mode(content: Any, source: str = ORDERS_FILE) -> None:
         message = f"optimization.live is one of {known}, not {opt['live']!r}."
         raise InvalidInput([Violation(source, "/optimization/live", "live-mode", message)])
     w = opt.get("stability_weight_s", 0.0)
-    if isinstance(w, bool) or not isinstance(w, int | float) or w < 0:
+    if not _is_weight(w):
         message = f"optimization.stability_weight_s is a number of seconds >= 0, not {w!r}."
         path = "/optimization/stability_weight_s"
         raise InvalidInput([Violation(source, path, "stability-weight", message)])
@@ -168,7 +172,7 @@ def chosen_mode(mode: str, raw: Schedule) -> str:
 
 def objective_value(plan: Schedule) -> float | None:
     """The plan's figure under its objective: the weighted tardiness, else the makespan."""
-    if plan.objective == "makespan" or plan.objective_value is None:
+    if plan.objective == MAKESPAN or plan.objective_value is None:
         return plan.makespan_s
     return plan.objective_value
 

@@ -42,6 +42,8 @@ once, in `bound_facts.BoundFacts`.
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -178,13 +180,18 @@ def scarce_equipment_bound(facts: BoundFacts) -> float:
         tails = sorted({ht[o.id][1] for o in ops})
         least_setup = min(facts.kinds[k].setup_s for o in ops for k, _ in facts.options(o))
         for h in heads:
+            # the operations with head >= h by tail; work_from[i]: the work of sub[i:]
+            sub = sorted((o for o in ops if ht[o.id][0] >= h), key=lambda o: ht[o.id][1])
+            by_tail = [ht[o.id][1] for o in sub]
+            work_from = list(itertools.accumulate(reversed([facts.p_min(o) for o in sub])))
+            work_from.reverse()
             for t in tails:
-                sub = [o for o in ops if ht[o.id][0] >= h and ht[o.id][1] >= t]
-                if not sub:
+                i = bisect.bisect_left(by_tail, t)
+                if i == len(sub):
                     break
-                value = h + t + sum(facts.p_min(o) for o in sub) / m
+                value = h + t + work_from[i] / m
                 if m == 1 and facts.state.is_empty:
-                    value += (_packing([{k for k, _ in facts.options(o)} for o in sub]) - 1) * (
+                    value += (_packing([{k for k, _ in facts.options(o)} for o in sub[i:]]) - 1) * (
                         least_setup
                     )
                 best = max(best, value)

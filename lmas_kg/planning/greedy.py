@@ -6,7 +6,7 @@ within the travel allowances, so its plan is a point of the slot model (a CP-SAT
 as they stand); `grasp` restarts both with random priorities (docs/planning.md, §2).
 
 One piece (over 500 lines): the two schedulers are one Giffler-Thompson loop with two
-ways of timing a formation and a transport, and share its state (`_GStation`,
+ways of timing a formation and a transport, and share its state (`GStation`,
 `_Progress`) and helpers; `grasp` alternates them on one random stream.
 """
 
@@ -19,30 +19,33 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from lmas_kg.knowledge.case import Cell
 from lmas_kg.planning.geometry import as_cell
+from lmas_kg.planning.greedy_step import (
+    INF,
+    Changes,
+    Formation,
+    FreeCells,
+    GStation,
+    KindVectors,
+    Option,
+    Places,
+    Ready,
+    Standing,
+    alive_cells,
+    shapes,
+    soonest,
+    step_options,
+)
 from lmas_kg.planning.instance import Instance, Solution, Station
 from lmas_kg.planning.objective import MAKESPAN, solution_key, urgency_by_assembly
 from lmas_kg.planning.problem import Operation, StationKind, seconds, ticks
 from lmas_kg.planning.progress import ProgressTracker
 
-
-@dataclass
-class _GStation:
-    kind: str
-    cell: Cell
-    setup: int
-    ready: int
-    free_at: int
-    accepts: bool = True
-    dissolve: int | None = None  # set when dissolved
-    frozen_id: str | None = None
-    units: list[str] = field(default_factory=list)
-
-
-# an option for an operation: ((end, start), how: ("old", station index, *transport) or
-# ("new", type, cell, setup start, units, stations dissolved, *transport))
-Option = tuple[tuple[int, int], tuple[Any, ...]]
+# where an assembly can be when: (time or -1, transport start, transporter)
+Reach = tuple[int, int | None, str | None]
 
 
 def _pick_candidate(
@@ -83,7 +86,7 @@ def _most_urgent(
 
 
 def _add_kept_stations(
-    stations: list[_GStation],
+    stations: list[GStation],
     inst: Instance,
     unit_holder: dict[str, int | None],
     unit_avail: dict[str, int],
@@ -98,7 +101,7 @@ def _add_kept_stations(
         sid_of[fs.id] = len(stations)
         ops_end = [ticks(f.end_s) for f in frozen.values() if f.station == fs.id]
         free_at = max([ticks(fs.ready_s), inst.now, *ops_end])
-        g = _GStation(
+        g = GStation(
             fs.station_type,
             fs.cell,
             ticks(fs.setup_start_s, up=False),
@@ -121,7 +124,7 @@ def _add_kept_stations(
     return sid_of
 
 
-def _cells_free(stations: list[_GStation], cells: list[Cell]) -> dict[Cell, int]:
+def _cells_free(stations: list[GStation], cells: list[Cell]) -> dict[Cell, int]:
     """When each cell is free of the dissolved stations on it."""
     free = {c: 0 for c in cells}
     for g in stations:
@@ -130,31 +133,20 @@ def _cells_free(stations: list[_GStation], cells: list[Cell]) -> dict[Cell, int]
     return free
 
 
-def _ready_operations(inst: Instance, done: set[str]) -> list[Operation]:
-    """The operations not placed yet whose predecessors all are."""
-    prob = inst.problem
-    return [
-        prob.operation_by_id[o]
-        for a in prob.assemblies
-        for o in a.operations
-        if o not in done and all(q in done for q in a.predecessors[o])
-    ]
-
-
 def _best_standing(
-    stations: list[_GStation],
-    kind_id: str,
+    stations: list[GStation],
+    standing: list[int],
     p: int,
     release: int,
     arrival: Callable[[Cell], tuple[Any, ...]],
 ) -> Option | None:
-    """Among the standing stations of `kind_id`, the one where the operation ends soonest:
-    ((end, start), ("old", index, *how the assembly gets there)); `arrival(cell)` gives
-    (time the assembly can be there, or -1 if it cannot, *how)."""
+    """Among the `standing` stations (indices, all of the operation's type), the one where
+    the operation ends soonest: ((end, start), ("old", index, *how the assembly gets
+    there)); `arrival(cell)` gives (time the assembly can be there, or -1 if it cannot,
+    *how)."""
     best: Option | None = None
-    for i, g in enumerate(stations):
-        if g.kind != kind_id or g.dissolve is not None or not g.accepts:
-            continue
+    for i in standing:
+        g = stations[i]
         arr, *how = arrival(g.cell)
         if arr < 0:
             continue
@@ -163,11 +155,6 @@ def _best_standing(
         if best is None or key < best[0]:
             best = (key, ("old", i, *how))
     return best
-
-
-def _sooner(a: Option | None, b: Option | None) -> Option | None:
-    """The candidate with the smaller key; `a` on ties."""
-    return b if a is None or (b is not None and b[0] < a[0]) else a
 
 
 @dataclass
@@ -185,7 +172,7 @@ class _Progress:
     remaining: dict[str, int] = field(default_factory=dict)
 
     @classmethod
-    def start(cls, inst: Instance, stations: list[_GStation], sid_of: dict[str, int]) -> _Progress:
+    def start(cls, inst: Instance, stations: list[GStation], sid_of: dict[str, int]) -> _Progress:
         """The frozen operations of the state, placed as they are."""
         pl = cls()
         frozen = inst.problem.frozen
@@ -203,7 +190,7 @@ class _Progress:
             )
         return pl
 
-    def commit(self, inst: Instance, op: Operation, i: int, g: _GStation, start: int) -> None:
+    def commit(self, inst: Instance, op: Operation, i: int, g: GStation, start: int) -> None:
         """Place `op` on station `i` (= `g`) at `start`."""
         end = start + inst.p[op.id][g.kind]
         self.op_station[op.id] = i
@@ -216,7 +203,7 @@ class _Progress:
         self.done.add(op.id)
 
 
-def _stations_out(stations: list[_GStation]) -> list[Station]:
+def _stations_out(stations: list[GStation]) -> list[Station]:
     """The solution's stations; one still standing dissolves when it is done."""
     out = []
     for g in stations:
@@ -226,7 +213,7 @@ def _stations_out(stations: list[_GStation]) -> list[Station]:
 
 
 def _form_station(
-    stations: list[_GStation],
+    stations: list[GStation],
     new: tuple[str, Cell, int, list[str], set[int]],
     inst: Instance,
     cell_free: dict[Cell, int],
@@ -245,7 +232,7 @@ def _form_station(
             unit_holder[u] = None
             unit_avail[u] = gk.dissolve
     ready = setup + inst.setup[kind_id]
-    stations.append(_GStation(kind_id, cell, setup, ready, ready, units=list(chosen)))
+    stations.append(GStation(kind_id, cell, setup, ready, ready, units=list(chosen)))
     i = len(stations) - 1
     for u in chosen:
         unit_holder[u] = i
@@ -259,37 +246,49 @@ def _units_by_type(inst: Instance) -> dict[str, list[str]]:
     return out
 
 
-def _take_units(
-    kind: StationKind,
-    inst: Instance,
-    stations: list[_GStation],
+# a unit a new station may take: (when it can be there, held by a standing station, unit,
+# that station's index)
+Offer = tuple[int, bool, str, int | None]
+
+
+def _unit_offers(
+    units: list[str],
+    stations: list[GStation],
     unit_holder: dict[str, int | None],
     unit_avail: dict[str, int],
-    by_type: dict[str, list[str]],
-    arrive: Callable[[str, str, int], int],
-) -> tuple[int, list[str], set[int]] | None:
+    arrive: Callable[[str, int], int],
+) -> list[Offer]:
+    """The `units` (of one type) a new station may take, the soonest there first: free
+    ones, or ones in a standing station it would dissolve for them (`arrive(unit, free
+    at)` says when a unit is there)."""
+    offers = []
+    for u in units:
+        h = unit_holder[u]
+        if h is None:
+            free = unit_avail[u]
+        else:
+            g = stations[h]
+            if g.frozen_id is not None and not g.accepts:
+                continue
+            free = max(g.free_at, g.ready)
+        offers.append((arrive(u, free), h is not None, u, h))
+    offers.sort()
+    return offers
+
+
+def _take_units(
+    kind: StationKind, now: int, offers: Callable[[str], list[Offer]]
+) -> Formation | None:
     """The units a new station of `kind` takes: per needed type the ones that can be there
-    soonest, free or in a standing station dissolved for them (`arrive(unit, type, free
-    at)` says when a unit is there). Returns (when the last is there, the units, the
-    stations to dissolve), or None when a type has too few units."""
+    soonest (`offers(type)`). Returns (when the last is there, the units, the stations to
+    dissolve), or None when a type has too few units."""
     chosen: list[str] = []
     kills: set[int] = set()
-    f = inst.now
+    f = now
     for e, n in kind.needs:
-        cands = []
-        for u in by_type.get(e, []):
-            h = unit_holder[u]
-            if h is None:
-                free = unit_avail[u]
-            else:
-                g = stations[h]
-                if g.frozen_id is not None and not g.accepts:
-                    continue
-                free = max(g.free_at, g.ready)
-            cands.append((arrive(u, e, free), h is not None, u, h))
+        cands = offers(e)
         if len(cands) < n:
             return None
-        cands.sort()
         for arr, _, u, h in cands[:n]:
             chosen.append(u)
             if h is not None:
@@ -300,7 +299,7 @@ def _take_units(
 
 def _station_for(
     choice: tuple[Any, ...],
-    stations: list[_GStation],
+    stations: list[GStation],
     inst: Instance,
     cell_free: dict[Cell, int],
     unit_holder: dict[str, int | None],
@@ -330,7 +329,7 @@ def greedy(
     respects the CP model's allowances, so it is a valid hint.
     """
     prob = inst.problem
-    stations: list[_GStation] = []
+    stations: list[GStation] = []
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_holder: dict[str, int | None] = {u.id: None for u in prob.units}
     by_type = _units_by_type(inst)
@@ -351,78 +350,83 @@ def greedy(
             return asm_free[asm], None
         if not tr_avail:
             return -1, None
-        t_free = min(tr_avail.values()) + tr_delta
         ts = max(asm_free[asm], t_free)
         return ts + inst.tt(here, cell), ts
 
-    def formation(kind_id: str) -> tuple[int, list[str], set[int]] | None:
+    changes = Changes(inst)
+
+    def offers(e: str) -> list[Offer]:
+        return changes.by_type(e, (e,), lambda: _unit_offers(
+            by_type.get(e, []), stations, unit_holder, unit_avail,
+            lambda u, free: free + inst.unit_delta[e],
+        ))  # fmt: skip
+
+    forms: dict[str, Formation | None] = {}  # this step's
+
+    def formation(kind_id: str) -> Formation | None:
         """Earliest arrival of all units for a new station of `kind_id` (before the cell)."""
-        return _take_units(
-            prob.kind_by_id[kind_id], inst, stations, unit_holder, unit_avail, by_type,
-            lambda u, e, free: free + inst.unit_delta[e],
+        if kind_id not in forms:
+            forms[kind_id] = _take_units(prob.kind_by_id[kind_id], inst.now, offers)
+        return forms[kind_id]
+
+    places = Places(inst, stations, cell_free)
+
+    def free_cells(kind_id: str, fm: Formation) -> FreeCells:
+        return changes.cached(("cells", kind_id), True, lambda: places.free_cells(fm[0], fm[2]))
+
+    t_free = 0  # when the first transporter is free (plus its allowance), for `arrival`
+
+    def new_station(op: Operation, kind_id: str) -> Option | None:
+        """The soonest way to do `op` on a new station of `kind_id`."""
+        fm = formation(kind_id)
+        if fm is None:
+            return None
+        f, chosen, kills = fm
+        pc = places.pick(free_cells(kind_id, fm), asm_cell[op.assembly], bool(tr_avail), f)
+        if pc is None:
+            return None
+        cell, f2, more_kills = pc
+        arr, ts = arrival(op.assembly, cell)
+        if arr < 0:
+            return None
+        est = max(inst.release[op.id], f2 + inst.setup[kind_id], arr)
+        key = (est + inst.p[op.id][kind_id] + int(penalty * inst.setup[kind_id]), est)
+        return key, ("new", kind_id, cell, f2, chosen, kills | more_kills, ts)
+
+    kinds = KindVectors(inst, penalty)
+
+    def starts(standing: Standing) -> tuple[np.ndarray, np.ndarray]:
+        """Per type, no operation starts before these on a standing or a new station."""
+        new = {}
+        for k in kinds.names:
+            if (fm := formation(k)) is not None:
+                new[k] = float(fm[0] + inst.setup[k])
+        return standing.starts(kinds), kinds.vector(new)
+
+    def option_for(standing: Standing, op: Operation, lower: np.ndarray) -> Option | None:
+        """The soonest way to do `op` now: on a standing station or a new one."""
+        reach = functools.partial(arrival, op.assembly)
+        rel = inst.release[op.id]
+        return soonest(
+            kinds,
+            op.id,
+            lower,
+            lambda k: _best_standing(stations, standing.of(k), inst.p[op.id][k], rel, reach),
+            lambda k: new_station(op, k),
+        )
+
+    shape, ready = shapes(inst), Ready(inst, done)
+
+    while ready_ops := ready.now():
+        standing = Standing(stations)
+        places.new_step()
+        forms.clear()
+        bounds = starts(standing)
+        t_free = min(tr_avail.values()) + tr_delta if tr_avail else 0
+        cands = step_options(
+            inst, kinds, shape, ready_ops, (asm_free, asm_cell), bounds,
+            functools.partial(option_for, standing),
         )  # fmt: skip
-
-    def pick_cell(f: int, kills: set[int], near: Cell | None) -> tuple[Cell, int, set[int]] | None:
-        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
-        best = None
-        for c in inst.cluster:
-            extra: set[int] = set()
-            if c in alive_cells:
-                i = alive_cells[c]
-                if i not in kills:
-                    continue
-            t = max(f, cell_free.get(c, 0))
-            for i in kills:
-                if stations[i].cell == c:
-                    t = max(t, max(stations[i].free_at, stations[i].ready))
-            if not tr_avail and near is not None and c != near:
-                continue
-            dist = 0 if near is None else prob.cells_apart(near, c)
-            key = (t, dist, prob.cells_apart(prob.resource_area, c))
-            if best is None or key < best[0]:
-                best = (key, c, t, extra)
-        if best is None:
-            # every cluster cell holds a standing station: dissolve the earliest free one
-            cand = [
-                (max(g.free_at, g.ready), i)
-                for i, g in enumerate(stations)
-                if g.dissolve is None and g.cell in inst.cluster and g.accepts
-            ]
-            if not cand:
-                return None
-            t, i = min(cand)
-            return stations[i].cell, max(f, t), {i}
-        return best[1], best[2], best[3]
-
-    while ready_ops := _ready_operations(inst, done):
-        forms: dict[str, tuple[int, list[str], set[int]] | None] = {}
-        cands = []
-        for op in ready_ops:
-            best = None
-            reach = functools.partial(arrival, op.assembly)
-            for kind_id, p in inst.p[op.id].items():
-                rel = inst.release[op.id]
-                best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
-                if kind_id not in forms:
-                    forms[kind_id] = formation(kind_id)
-                fm = forms[kind_id]
-                if fm is None:
-                    continue
-                f, chosen, kills = fm
-                pc = pick_cell(f, kills, asm_cell[op.assembly])
-                if pc is None:
-                    continue
-                cell, f2, extra = pc
-                arr, ts = arrival(op.assembly, cell)
-                if arr < 0:
-                    continue
-                ready = f2 + inst.setup[kind_id]
-                est = max(rel, ready, arr)
-                key = (est + p + int(penalty * inst.setup[kind_id]), est)
-                if best is None or key < best[0]:
-                    best = (key, ("new", kind_id, cell, f2, chosen, kills | extra, ts))
-            if best is not None:
-                cands.append((best, op))
         if not cands:
             return None
         (best, op) = _pick_candidate(cands, window, remaining, noise, rng, urgency)
@@ -436,6 +440,8 @@ def greedy(
             tr_avail[tid] = ts + inst.tt(asm_cell[op.assembly], g.cell)
             transport_start[op.id] = ts
         pl.commit(inst, op, i, g, est)
+        ready.placed(op.id)
+        changes.after(stations, i, best[1])
     sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
     sol.finish(inst)
     return sol
@@ -462,7 +468,7 @@ def greedy_exact(
     prob = inst.problem
     state = prob.state
     cells = list(cells or inst.cluster)
-    stations: list[_GStation] = []
+    stations: list[GStation] = []
     unit_speed = {u.id: u.speed_m_s for u in prob.units}
     unit_avail = {u.id: ticks(u.release_s) for u in prob.units}
     unit_pos: dict[str, Cell] = {u.id: u.cell for u in prob.units}
@@ -470,6 +476,7 @@ def greedy_exact(
     unit_seq: dict[str, list[int]] = {u.id: [] for u in prob.units}
     by_type = _units_by_type(inst)
     trip_cache: dict[tuple[str, Cell, Cell], int] = {}
+    travel_cache: dict[tuple[Cell, Cell, float], int] = {}
 
     def trip(u: str, a: Cell, b: Cell) -> int:
         k = (u, a, b)
@@ -498,27 +505,54 @@ def greedy_exact(
     done, remaining = pl.done, pl.remaining
     transporter_of: dict[str, str] = {}
 
-    def arrival(asm: str, cell: Cell) -> tuple[int, int | None, str | None]:
+    def travel(a: Cell, b: Cell, speed: float) -> int:
+        k = (a, b, speed)
+        if k not in travel_cache:
+            travel_cache[k] = prob.travel_ticks(a, b, speed)
+        return travel_cache[k]
+
+    def pickups(asm: str) -> list[tuple[int, str, float]]:
+        """Per transporter speed, the transporter that can pick the assembly up soonest:
+        (pick-up time, transporter, speed). Among transporters of one speed the first
+        pick-up also delivers soonest to any cell."""
+        here = asm_cell[asm]
+        first: dict[float, tuple[int, str]] = {}
+        if here is None:
+            return []
+        for t in tr_avail:
+            ts = max(asm_free[asm], tr_avail[t] + travel(tr_pos[t], here, tr_speed[t]))
+            if tr_speed[t] not in first or (ts, t) < first[tr_speed[t]]:
+                first[tr_speed[t]] = (ts, t)
+        return [(ts, t, speed) for speed, (ts, t) in first.items()]
+
+    def arrival(asm: str, cell: Cell, offers: list[tuple[int, str, float]] | None = None) -> Reach:
+        """Earliest time the assembly can be at `cell`, the transport start and the
+        transporter used (`offers`: its `pickups`, when known)."""
         here = asm_cell[asm]
         if here is None or here == cell:
             return asm_free[asm], None, None
         if not tr_avail:
             return -1, None, None
         best: tuple[int, int, str] | None = None
-        for t in tr_avail:
-            ts = max(asm_free[asm], tr_avail[t] + prob.travel_ticks(tr_pos[t], here, tr_speed[t]))
-            end = ts + prob.travel_ticks(here, cell, tr_speed[t])
+        for ts, t, speed in pickups(asm) if offers is None else offers:
+            end = ts + travel(here, cell, speed)
             if best is None or (end, ts, t) < best:
                 best = (end, ts, t)
         assert best is not None  # tr_avail is not empty
         return best
 
-    def formation(kind_id: str, c: Cell) -> tuple[int, list[str], set[int]] | None:
+    def offers_at(c: Cell) -> Callable[[str], list[Offer]]:
+        def offers(e: str) -> list[Offer]:
+            return changes.by_type(e, (e, c), lambda: _unit_offers(
+                by_type.get(e, []), stations, unit_holder, unit_avail,
+                lambda u, free: free + trip(u, unit_pos[u], c),
+            ))  # fmt: skip
+
+        return offers
+
+    def formation(kind_id: str, c: Cell) -> Formation | None:
         """Earliest setup start at cell c, with the units and the stations to dissolve."""
-        return _take_units(
-            prob.kind_by_id[kind_id], inst, stations, unit_holder, unit_avail, by_type,
-            lambda u, e, free: free + trip(u, unit_pos[u], c),
-        )  # fmt: skip
+        return _take_units(prob.kind_by_id[kind_id], inst.now, offers_at(c))
 
     def cell_time(c: Cell, f: int, kills: set[int], alive_cells: dict[Cell, int]) -> int | None:
         if c in alive_cells and alive_cells[c] not in kills:
@@ -529,39 +563,82 @@ def greedy_exact(
                 t = max(t, max(stations[i].free_at, stations[i].ready))
         return t
 
-    while ready_ops := _ready_operations(inst, done):
-        alive_cells = {g.cell: i for i, g in enumerate(stations) if g.dissolve is None}
-        forms: dict[tuple[str, Cell], tuple[int, list[str], set[int]] | None] = {}
-        cands = []
-        for op in ready_ops:
-            best = None
-            here = asm_cell[op.assembly]
-            reach = functools.partial(arrival, op.assembly)
-            for kind_id, p in inst.p[op.id].items():
-                rel = inst.release[op.id]
-                best = _sooner(best, _best_standing(stations, kind_id, p, rel, reach))
-                for c in cells:
-                    if not tr_avail and here is not None and c != here:
-                        continue
-                    fk = (kind_id, c)
-                    if fk not in forms:
-                        forms[fk] = formation(kind_id, c)
-                    fm = forms[fk]
-                    if fm is None:
-                        continue
-                    f, chosen, kills = fm
-                    f2 = cell_time(c, f, kills, alive_cells)
-                    if f2 is None:
-                        continue
-                    arr, ts, tr = arrival(op.assembly, c)
-                    if arr < 0:
-                        continue
-                    est = max(rel, f2 + inst.setup[kind_id], arr)
-                    key = (est + p + int(penalty * inst.setup[kind_id]), est)
-                    if best is None or key < best[0]:
-                        best = (key, ("new", kind_id, c, f2, chosen, kills, ts, tr))
-            if best is not None:
-                cands.append((best, op))
+    Sites = tuple[list[tuple[Cell, int, list[str], set[int]]], float]
+    changes = Changes(inst)
+
+    def sites_for(kind_id: str) -> Sites:
+        """The cells a new station of `kind_id` may take now: (cell, setup start, units,
+        stations dissolved for them), and the soonest setup start."""
+
+        def compute() -> Sites:
+            alive = alive_cells(stations)
+            out = []
+            for c in cells:
+                fm = formation(kind_id, c)
+                if fm is None:
+                    continue
+                f, chosen, kills = fm
+                f2 = cell_time(c, f, kills, alive)
+                if f2 is not None:
+                    out.append((c, f2, chosen, kills))
+            return out, min((x[1] for x in out), default=INF)
+
+        return changes.cached(("sites", kind_id), True, compute)
+
+    def new_station(op: Operation, kind_id: str, reach: Callable[[Cell], Reach]) -> Option | None:
+        """The soonest way to do `op` on a new station of `kind_id`."""
+        here = asm_cell[op.assembly]
+        p, setup, rel = inst.p[op.id][kind_id], inst.setup[kind_id], inst.release[op.id]
+        best: Option | None = None
+        for c, f2, chosen, kills in sites_for(kind_id)[0]:
+            if not tr_avail and here is not None and c != here:
+                continue
+            arr, ts, tr = reach(c)
+            if arr < 0:
+                continue
+            est = max(rel, f2 + setup, arr)
+            key = (est + p + int(penalty * setup), est)
+            if best is None or key < best[0]:
+                best = (key, ("new", kind_id, c, f2, chosen, kills, ts, tr))
+        return best
+
+    kinds = KindVectors(inst, penalty)
+
+    def free_offers(e: str) -> list[Offer]:
+        return changes.by_type(e, (e, None), lambda: _unit_offers(
+            by_type.get(e, []), stations, unit_holder, unit_avail, lambda u, free: free,
+        ))  # fmt: skip
+
+    def starts(standing: Standing) -> tuple[np.ndarray, np.ndarray]:
+        """Per type, no operation starts before these on a standing or a new station (a
+        new one: its units' free times, before any travel)."""
+        new = {}
+        for k in kinds.names:
+            if (fm := _take_units(prob.kind_by_id[k], inst.now, free_offers)) is not None:
+                new[k] = float(fm[0] + inst.setup[k])
+        return standing.starts(kinds), kinds.vector(new)
+
+    def option_for(standing: Standing, op: Operation, lower: np.ndarray) -> Option | None:
+        """The soonest way to do `op` now: on a standing station or a new one."""
+        reach = functools.partial(arrival, op.assembly, offers=pickups(op.assembly))
+        rel = inst.release[op.id]
+        return soonest(
+            kinds,
+            op.id,
+            lower,
+            lambda k: _best_standing(stations, standing.of(k), inst.p[op.id][k], rel, reach),
+            lambda k: new_station(op, k, reach),
+        )
+
+    shape, ready = shapes(inst), Ready(inst, done)
+
+    while ready_ops := ready.now():
+        standing = Standing(stations)
+        bounds = starts(standing)
+        cands = step_options(
+            inst, kinds, shape, ready_ops, (asm_free, asm_cell), bounds,
+            functools.partial(option_for, standing),
+        )  # fmt: skip
         if not cands:
             return None
         (best, op) = _pick_candidate(cands, window, remaining, noise, rng, urgency)
@@ -582,6 +659,8 @@ def greedy_exact(
             transport_start[op.id] = ts
             transporter_of[op.id] = tr
         pl.commit(inst, op, i, g, est)
+        ready.placed(op.id)
+        changes.after(stations, i, choice)
     sol = Solution(_stations_out(stations), op_station, op_start, sequence, transport_start)
     sol.unit_seq = unit_seq
     sol.transporter_of = transporter_of

@@ -49,6 +49,9 @@ _RESOLUTION_S = 1.0
 _RESOLUTION_SHARE = 1e-4
 # rounds of set cuts (cycles and overfull chains of the LP's stations) per trial makespan
 _CUT_ROUNDS = 40
+# node pairs the edges are drawn from, at most (h9: 0.3 M; its mix x4: 5 M pairs, a graph
+# of gigabytes and minutes): beyond it the part gives the other parts' bound
+_MAX_PAIRS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,9 @@ def station_sharing_bound(
         return floor_s
     deadline = time.monotonic() + time_limit_s
     lp = _SharingLP(b, deadline)
-    if not lp.refutes(floor_s + step):  # nothing to gain: the usual case, one LP
+    if lp.pairs > _MAX_PAIRS or not lp.refutes(
+        floor_s + step
+    ):  # nothing to gain: the usual case, one LP
         return floor_s
     lo, hi = floor_s + step, ceiling_s
     while hi - lo > step and time.monotonic() < deadline:
@@ -124,6 +129,10 @@ class _SharingLP:
         self.unit_arrivals = {
             e: [b.unit_arrival[u.id] for u in b.p.units_of_type(e)] for e in self.etypes
         }
+        per_kind: dict[str, int] = {}
+        for n in self.nodes:
+            per_kind[n.kind] = per_kind.get(n.kind, 0) + 1
+        self.pairs = sum(m * m for m in per_kind.values())
         self.cuts: list[frozenset[tuple[str, str]]] = []  # node sets, kept across makespans
         self._between_cache: dict[tuple[str, str], float] = {}
 
@@ -142,7 +151,10 @@ class _SharingLP:
         nodes = [n for n in self.nodes if n.est + n.p <= makespan - n.tail + 1e-9]
         if {n.op for n in nodes} != {o.id for o in self.b.open_ops}:
             return True  # some operation fits on no station type
-        g = _Graph(makespan, nodes, self._edges(nodes, makespan))
+        edges = self._edges(nodes, makespan)
+        if edges is None:
+            return False  # out of time
+        g = _Graph(makespan, nodes, edges)
         budget = self.b.slots * (makespan - self.a0)
         limit = budget * (1 + _MARGIN_SHARE) + _MARGIN_S
         cost = self._cost(g)
@@ -157,7 +169,7 @@ class _SharingLP:
         for _ in range(_CUT_ROUNDS):
             if time.monotonic() > self.deadline:
                 return False
-            value = lp.solve()
+            value = lp.solve(self.deadline - time.monotonic())
             if value is None or value > limit:
                 return True
             if value == -math.inf:
@@ -170,8 +182,9 @@ class _SharingLP:
                 lp.add_row(*cut)
         return False
 
-    def _edges(self, nodes: list[_Node], makespan: float) -> list[tuple[int, int, float]]:
-        """(from, to, saving): the setup a shared station saves, less the forced idle.
+    def _edges(self, nodes: list[_Node], makespan: float) -> list[tuple[int, int, float]] | None:
+        """(from, to, saving): the setup a shared station saves, less the forced idle (None
+        when the deadline passes first).
 
         The station idles from o's end to o''s start: at least until o''s earliest start
         after o's deadline, and, when both are of one assembly, while that assembly does
@@ -184,6 +197,8 @@ class _SharingLP:
         for k, members in by_kind.items():
             setup = self.b.kinds[k].setup_s
             for i in members:
+                if time.monotonic() > self.deadline:
+                    return None
                 v = nodes[i]
                 v_end = v.est + v.p
                 v_deadline = makespan - v.tail
@@ -311,8 +326,10 @@ class _LP:
             np.array(vals, dtype=float),
         )
 
-    def solve(self) -> float | None:
-        """The optimum; None when there is no solution; -inf when HiGHS could not tell."""
+    def solve(self, time_limit_s: float) -> float | None:
+        """The optimum; None when there is no solution; -inf when HiGHS could not tell
+        (within `time_limit_s`)."""
+        self.h.setOptionValue("time_limit", max(0.01, time_limit_s))
         self.h.run()
         status = self.h.getModelStatus()
         if status == highspy.HighsModelStatus.kInfeasible:

@@ -111,6 +111,10 @@ def test_a_small_case_gets_a_valid_schedule_above_its_lower_bound() -> None:
     assert s.gap == pytest.approx((s.makespan_s - s.lower_bound_s) / s.makespan_s, abs=1e-5)
     assert s.solver["name"] == "ortools-cpsat" and s.solver["version"]
     assert seen and seen[-1].incumbent_s == pytest.approx(s.makespan_s, abs=1.0)
+    # the progress names the engine holding the incumbent and the bound that holds
+    assert seen[-1].incumbent_by in ("greedy", "restarts", "search", "exact-travel", "exact")
+    assert seen[-1].bound_by in s.extra["search"]["bounds"]
+    assert s.extra["search"]["bounds"][seen[-1].bound_by] == pytest.approx(s.lower_bound_s, abs=1e-3)
     assert len(s.operations) == 8
     # spares never build stations
     assert all("rt2_S1" not in st.equipment for st in s.stations)

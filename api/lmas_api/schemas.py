@@ -119,6 +119,8 @@ class Progress(BaseModel):
     gap: float | None
     phase: str
     solutions: int
+    incumbent_by: str | None = Field(None, description="the engine that found the incumbent")
+    bound_by: str | None = Field(None, description="the lower bound that holds")
 
 
 class LiveReplan(BaseModel):

@@ -12,8 +12,9 @@ from lmas_kg.planning.schedule import Schedule
 
 
 def _format_progress(p: Progress) -> str:
-    incumbent = "-" if p.incumbent_s is None else f"{p.incumbent_s:.1f} s"
-    bound = "-" if p.bound_s is None else f"{p.bound_s:.1f} s"
+    """Elapsed time, incumbent (and the engine that found it), bound (and which one), gap."""
+    incumbent = "-" if p.incumbent_s is None else f"{p.incumbent_s:.1f} s ({p.incumbent_by})"
+    bound = "-" if p.bound_s is None else f"{p.bound_s:.1f} s ({p.bound_by})"
     gap = "-" if p.gap is None else f"{100 * p.gap:.2f} %"
     return f"  {p.elapsed_s:6.1f} s  incumbent {incumbent}  bound {bound}  gap {gap}"
 

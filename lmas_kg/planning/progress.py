@@ -16,8 +16,10 @@ class Progress:
     elapsed_s: float
     incumbent_s: float | None  # best makespan found so far (seconds)
     bound_s: float | None  # best proven lower bound (seconds)
-    phase: str = "search"  # greedy | search | exact-travel | done
+    phase: str = "search"  # greedy | restarts | search | exact-travel | done
     solutions: int = 0
+    incumbent_by: str | None = None  # the engine that found the incumbent (its phase)
+    bound_by: str | None = None  # the bound that holds (e.g. assignment-lp, exact-cpsat)
 
     @property
     def gap(self) -> float | None:
@@ -41,6 +43,8 @@ class ProgressTracker:
     first_solution_s: float | None = None
     best_solution_s: float | None = None
     phase: str = "search"
+    incumbent_by: str | None = None
+    bound_by: str | None = None
 
     def elapsed(self) -> float:
         return time.monotonic() - self.started
@@ -55,13 +59,16 @@ class ProgressTracker:
         if self.incumbent_s is None or makespan_s < self.incumbent_s - 1e-9:
             self.incumbent_s = makespan_s
             self.best_solution_s = now
+            self.incumbent_by = self.phase
         self._emit()
 
-    def bound(self, bound_s: float, phase: str | None = None) -> None:
+    def bound(self, bound_s: float, phase: str | None = None, by: str | None = None) -> None:
+        """A proven lower bound; `by` names it (default: the phase)."""
         if phase:
             self.phase = phase
         if self.bound_s is None or bound_s > self.bound_s + 1e-9:
             self.bound_s = bound_s
+            self.bound_by = by or self.phase
             self._emit()
 
     def set_phase(self, phase: str) -> None:
@@ -69,7 +76,15 @@ class ProgressTracker:
         self._emit()
 
     def snapshot(self) -> Progress:
-        return Progress(self.elapsed(), self.incumbent_s, self.bound_s, self.phase, self.solutions)
+        return Progress(
+            self.elapsed(),
+            self.incumbent_s,
+            self.bound_s,
+            self.phase,
+            self.solutions,
+            self.incumbent_by,
+            self.bound_by,
+        )
 
     def _emit(self) -> None:
         if self.callback is not None:

@@ -98,7 +98,7 @@ def plan(
             incumbent_s=tracker.incumbent_s,
         )
         found["bounds"] = (lb_, sources_)
-        tracker.bound(lb_, "bounds")
+        tracker.bound(lb_, "bounds", by=max(sources_, key=sources_.__getitem__))
 
     budget = max(0.5, time_limit_s - (time.monotonic() - t0))
     result = cpsat.search(
@@ -153,7 +153,7 @@ def plan(
             "notes": result.log,
         }
     }
-    tracker.bound(lb, "done")
+    tracker.bound(lb, "done", by=max(sources, key=sources.__getitem__) if sources else None)
     return sched
 
 

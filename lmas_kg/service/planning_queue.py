@@ -195,4 +195,6 @@ def _progress_view(p: Progress) -> dict[str, Any]:
         "gap": p.gap,
         "phase": p.phase,
         "solutions": p.solutions,
+        "incumbent_by": p.incumbent_by,
+        "bound_by": p.bound_by,
     }

@@ -7,6 +7,7 @@ benchmark case; every schedule goes through `check_schedule`.
 from __future__ import annotations
 
 import copy
+import time
 
 import pytest
 from ortools.sat.python import cp_model
@@ -113,8 +114,8 @@ def test_a_small_case_gets_a_valid_schedule_above_its_lower_bound() -> None:
     assert seen and seen[-1].incumbent_s == pytest.approx(s.makespan_s, abs=1.0)
     # the progress names the engine holding the incumbent and the bound that holds
     assert seen[-1].incumbent_by in ("greedy", "restarts", "search", "exact-travel", "exact")
-    assert seen[-1].bound_by in s.extra["search"]["bounds"]
-    assert s.extra["search"]["bounds"][seen[-1].bound_by] == pytest.approx(s.lower_bound_s, abs=1e-3)
+    sources = s.extra["search"]["bounds"]
+    assert sources[seen[-1].bound_by] == pytest.approx(s.lower_bound_s, abs=1e-3)
     assert len(s.operations) == 8
     # spares never build stations
     assert all("rt2_S1" not in st.equipment for st in s.stations)
@@ -278,4 +279,4 @@ def test_a_candidate_that_cannot_have_exact_times_is_dropped_not_fatal():
     notes: list[str] = []
     assert realised_or_none(inst, too_early, notes) is None
     assert notes and notes[0].startswith("a restart's plan dropped")
-    assert tighten(inst, too_early, 1.0, 1, None) is None
+    assert tighten(inst, too_early, time.monotonic() + 1.0, 1, None) is None

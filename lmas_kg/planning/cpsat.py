@@ -119,7 +119,9 @@ def search(
         notes.append(f"candidate station types per operation: best {candidates}")
     slots = slot_pool(inst, hint, kinds_for=kinds_for)
     mapping = map_hint(inst, slots, hint)
+    t_build = time.monotonic()
     model = PlanningModel(inst, slots, horizon=_horizon(problem, hint), kinds_for=kinds_for)
+    built_s = time.monotonic() - t_build
     tracker.set_phase("search")
     deadline = t0 + time_limit_s * (1.0 - tighten_share)
     if mapping is not None:
@@ -157,9 +159,9 @@ def search(
     for n, cand in enumerate(todo):
         remaining = time_limit_s - (time.monotonic() - t0)
         share = remaining * (0.6 if n == 0 and len(todo) > 1 else 1.0)
-        if share < 0.3:
+        if share < 0.3 + 2 * built_s:  # building its model takes about as long as the search's
             break
-        better = tighten(inst, cand, share, threads, tracker, seed)
+        better = tighten(inst, cand, time.monotonic() + share, threads, tracker, seed)
         if better is not None:
             sol2, sched2 = better
             if _improves(problem, sched2, best_sched):
@@ -287,14 +289,15 @@ def exact_search(
 def tighten(
     inst: Instance,
     sol: Solution,
-    time_limit_s: float,
+    deadline: float,
     threads: int,
     tracker: ProgressTracker | None,
     seed: int = 0,
 ) -> tuple[Solution, Schedule] | None:
     """Re-optimise with each station's cell and each unit's station sequence fixed, the
-    travel allowances replaced by exact unit travel (op assignment and timing stay free).
-    None when nothing better is found, or `sol` cannot have exact times to start from."""
+    travel allowances replaced by exact unit travel (op assignment and timing stay free),
+    until `deadline` (time.monotonic()). None when nothing better is found, or `sol`
+    cannot have exact times to start from."""
     try:
         r = realise(inst, sol)
     except Unrealisable:
@@ -311,7 +314,9 @@ def tighten(
     # without allowances the transporter cumulative is still allowance-based (exact in
     # realise); unit travel is exact
     model.add_hint(sol, {i: i for i in range(len(sol.stations))})
-    res = model.solve(time_limit_s, threads, tracker, seed=seed)
+    if deadline - time.monotonic() < 0.2:
+        return None
+    res = model.solve(deadline - time.monotonic(), threads, tracker, seed=seed)
     if res.solution is None:
         return None
     # the units must stay on their sequences: realise with the same sequences

@@ -320,13 +320,15 @@ def greedy(
     window: int = 0,
     penalty: float = 0.0,
     urgency: dict[str, int] | None = None,
+    deadline: float | None = None,
 ) -> Solution | None:
     """Giffler-Thompson list scheduling with most-work-remaining priority (`urgency`
     first when given, see `_pick_candidate`).
 
     Forms a station when no standing one of a capable type is better, taking units from
     the free pool or dissolving the standing stations that free them earliest. The result
-    respects the CP model's allowances, so it is a valid hint.
+    respects the CP model's allowances, so it is a valid hint. With a `deadline`
+    (`time.monotonic()`), None once it passes (a restart out of time).
     """
     prob = inst.problem
     stations: list[GStation] = []
@@ -418,6 +420,8 @@ def greedy(
     shape, ready = shapes(inst), Ready(inst, done)
 
     while ready_ops := ready.now():
+        if deadline is not None and time.monotonic() > deadline:
+            return None  # a restart out of time
         standing = Standing(stations)
         places.new_step()
         forms.clear()
@@ -455,6 +459,7 @@ def greedy_exact(
     window: int = 0,
     penalty: float = 0.0,
     urgency: dict[str, int] | None = None,
+    deadline: float | None = None,
 ) -> Solution | None:
     """The list scheduler of `greedy` with exact travel instead of the allowances.
 
@@ -633,6 +638,8 @@ def greedy_exact(
     shape, ready = shapes(inst), Ready(inst, done)
 
     while ready_ops := ready.now():
+        if deadline is not None and time.monotonic() > deadline:
+            return None  # a restart out of time
         standing = Standing(stations)
         bounds = starts(standing)
         cands = step_options(
@@ -713,13 +720,15 @@ def grasp(
         penalty = rng.choice((0.0, 0.0, 0.5, 1.0))
         rule = urgency if runs % 2 == 0 else None
         if runs % 3 == 0:
-            s = greedy_exact(inst, rng, noise, window=window, penalty=penalty, urgency=rule)
+            s = greedy_exact(
+                inst, rng, noise, window=window, penalty=penalty, urgency=rule, deadline=deadline
+            )
             if s is not None and (best_exact is None or key(s) < key(best_exact)):
                 best_exact = s
                 if tracker is not None:
                     tracker.solution(seconds(s.makespan))
         else:
-            s = greedy(inst, rng, noise, window, penalty, urgency=rule)
+            s = greedy(inst, rng, noise, window, penalty, urgency=rule, deadline=deadline)
             if s is not None and key(s) < key(best_allow):
                 best_allow = s
                 if tracker is not None:

@@ -380,6 +380,7 @@ def test_cli_tuple_and_flags(tmp_path):
         (["--tuple", "1,2,1", "--products", "A_1"], "cannot offer all"),
         (["--case", "l3", "--speed", "boat=3"], "bad --speed"),
         (["--case", "l3", "--resource-area", "20,20"], "outside the grid"),
+        (["--case", "l1", "--equipment", "dedicated"], "L must equal S"),
     ],
 )
 def test_cli_errors_are_one_line(argv, message, tmp_path, capsys):
@@ -403,3 +404,86 @@ def test_params_are_frozen_and_replaceable():
     p = CASES["l1"].params()
     q = dataclasses.replace(p, transporters=5)
     assert p.transporters == 2 and q.transporters == 5
+
+
+# --- shapes beyond the thesis: job shops and distinct products -----------------------------
+
+
+def _job_shop(k: int) -> Case:
+    """h7's product mix (51 operation types) on 51 one-machine station types, no setup."""
+    params = dataclasses.replace(
+        CASES["h7"].params(equipment="dedicated", setup_time_min_s=0.0, setup_time_max_s=0.0),
+        station_types=51,
+        max_ops_per_station=k,
+        max_stations=51,
+    )
+    return generate(params, 0, name=f"js{k}")
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_dedicated_equipment_makes_a_job_shop(k, tmp_path):
+    from lmas_kg.knowledge.validation import validate_case_dir
+
+    case = _job_shop(k)
+    spare, transport = _kinds(case)
+    units = Counter(u.equipment_type for u in case.equipment)
+    offered_by = Counter(c.operation_type for st in case.station_types for c in st.capabilities)
+    assert len(offered_by) == 51  # every operation type offered
+    if k == 1:  # a pure job shop: each operation type on one machine
+        assert set(offered_by.values()) == {1}
+    for n, st in enumerate(case.station_types, start=1):
+        assert len(st.capabilities) == k and st.setup_time_s == 0.0
+        # one unit of a type of its own, and that type has exactly one unit: one machine
+        assert [(e.equipment_type, e.count) for e in st.equipment] == [(f"rt{n}", 1)]
+        assert units[f"rt{n}"] == 1 and units[f"rt{n}_SPARE"] == 1
+    building = {e.equipment_type for st in case.station_types for e in st.equipment}
+    assert building == set(units) - spare - transport
+    # the order and the processing times are those of drawn equipment: only equipment differs
+    drawn = generate(
+        dataclasses.replace(
+            CASES["h7"].params(), station_types=51, max_ops_per_station=k, max_stations=51
+        ),
+        0,
+    )
+    assert [st.capabilities for st in case.station_types] == [
+        st.capabilities for st in drawn.station_types
+    ]
+    case.write(tmp_path)
+    assert not validate_case_dir(tmp_path)
+
+
+def test_distinct_products_order_each_unit_as_its_own_type(tmp_path):
+    from lmas_kg.knowledge.validation import validate_case_dir
+
+    params = CASES["h9"].params(distinct_products=True)
+    case = generate(params, 0, name="distinct")
+    items = [(i.assembly_type, i.quantity) for i in case.orders.orders[0].items]
+    assert items == [
+        ("PUMP_TYPE_A_3", 1), ("PUMP_TYPE_A_3_COPY2", 1),
+        ("PUMP_TYPE_B_2", 1), ("PUMP_TYPE_B_2_COPY2", 1), ("PUMP_TYPE_B_2_COPY3", 1),
+        ("PUMP_TYPE_C_1", 1),
+    ]  # fmt: skip
+    ops = [{o.operation_type for o in a.operations} for a in case.assembly_types]
+    assert len(ops) == 6 and sum(map(len, ops)) == len(set().union(*ops)) == 107
+    copy = case.assembly_type("PUMP_TYPE_B_2_COPY3")
+    pump = catalogue()["PUMP_TYPE_B_2"]
+    assert copy.precedence == tuple((f"{a}_COPY3", f"{b}_COPY3") for a, b in pump.precedence)
+    assert [o.base_time_s for o in copy.operations] == [o.base_time_s for o in pump.operations]
+    # every operation type, copies included, is offered by some station type
+    offered = {c.operation_type for st in case.station_types for c in st.capabilities}
+    assert offered == set().union(*ops)
+    # a factory of its own: the copies' operation types change the draws
+    assert case.station_types != generate(CASES["h9"].params(), 0).station_types
+    case.write(tmp_path)
+    assert not validate_case_dir(tmp_path)
+
+
+def test_cli_equipment_and_distinct_products(tmp_path):
+    out = tmp_path / "js"
+    argv = ["generate", "--tuple", "32,1,32", "--products", "2xA_1", "--equipment",
+            "dedicated", "--distinct-products", str(out)]  # fmt: skip
+    assert _run(argv) == 0
+    files = read_json_files(out)
+    items = files["customer_order.json"]["orders"][0]["items"]
+    assert [i["assembly_type"] for i in items] == ["PUMP_TYPE_A_1", "PUMP_TYPE_A_1_COPY2"]
+    assert {len(st["equipment"]) for st in files["station_type.json"]} == {1}

@@ -21,6 +21,7 @@ from lmas_kg.generator.cases import CASE_IDS, benchmark_case
 from lmas_kg.generator.generate import generate
 from lmas_kg.generator.params import (
     DEFAULT_SPEEDS,
+    EQUIPMENT_MODES,
     NON_TRANSPORT_KINDS,
     PART_MODES,
     TIME_DISTRIBUTIONS,
@@ -38,6 +39,7 @@ _FIELD_FLAGS = (
     "min_ops_per_station",
     "time_spread",
     "time_distribution",
+    "equipment",
     "equipment_type_pool",
     "types_per_station_mean",
     "types_per_station_var",
@@ -82,6 +84,13 @@ def add_generate_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         metavar="LIST",
         help='with --tuple: e.g. "2xPUMP_TYPE_A_1,PUMP_TYPE_C_1" (short names like 2xA_1 work too)',
     )
+    p.add_argument(
+        "--distinct-products",
+        action="store_true",
+        default=None,
+        help="every unit ordered a product type of its own (a copy of its pump type under "
+        "new operation type ids, ordered once)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("out_dir", metavar="OUT_DIR", type=Path, help="folder to write")
 
@@ -107,6 +116,13 @@ def add_generate_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     )
 
     g = p.add_argument_group("equipment")
+    g.add_argument(
+        "--equipment",
+        choices=EQUIPMENT_MODES,
+        help=f"drawn (rt1 plus drawn types and units) or dedicated (station type k needs "
+        f"the one unit of its own type rt<k>: a job shop; L must equal S) "
+        f"(default {d.equipment})",
+    )
     g.add_argument(
         "--equipment-types",
         dest="equipment_type_pool",
@@ -281,6 +297,8 @@ def params_from_args(args: argparse.Namespace) -> tuple[str, GeneratorParams]:
     overrides: dict[str, Any] = {
         f: getattr(args, f) for f in _FIELD_FLAGS if getattr(args, f, None) is not None
     }
+    if getattr(args, "distinct_products", None):
+        overrides["distinct_products"] = True
     if getattr(args, "completion_graph", None) is not None:
         overrides["completion_graph"] = args.completion_graph
     if getattr(args, "resource_area", None) is not None:

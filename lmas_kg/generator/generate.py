@@ -12,7 +12,9 @@ The steps follow the thesis's figure 47:
 6. give `rt1` exactly L units, so no more than L stations can exist at once;
 7. write the equipment types, units and station types (plus shop floor, parts, order).
 Beyond the thesis: spare types and units (SA03), transporters (SA02), and enough units
-of every type that each station type can be built.
+of every type that each station type can be built; for other shapes than the thesis's,
+`equipment="dedicated"` (every station type one machine of one unit: job shops) and
+`distinct_products` (every unit ordered a product type of its own).
 
 Determinism: every random draw comes from a `random.Random` seeded with a SHA-256 of
 the case content, the seed and a stream name (one stream per step, so changing, say,
@@ -27,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import math
 import random
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from lmas_kg.generator.params import NON_TRANSPORT_KINDS, GeneratorError, GeneratorParams
@@ -189,6 +192,58 @@ def _station_equipment(params: GeneratorParams, rng: random.Random) -> list[dict
     return out
 
 
+_Equipment = tuple[
+    list[str], dict[str, str], list[tuple[EquipmentRequirement, ...]], dict[str, int]
+]
+"""Station-building types, their kinds, each station type's needs, each type's units."""
+
+
+def _drawn_equipment(params: GeneratorParams, stream: Callable[[str], random.Random]) -> _Equipment:
+    """Thesis 6.5 steps 4-6: rt1 plus drawn types and units per station type; unused pool
+    types vanish and the used ones are renumbered rt2, rt3, ... in pool order. rt1 has
+    exactly L units, every other type the sum of its N largest per-station-type demands
+    (N = supply_stations, default L)."""
+    demand = _station_equipment(params, stream("equipment"))
+    used = sorted({i for d in demand for i in d})
+    type_name = {pool_index: f"rt{n + 2}" for n, pool_index in enumerate(used)}
+    building_types = [COMMON_TYPE] + [type_name[i] for i in used]
+    kinds_rng = stream("kinds")
+    kind = {COMMON_TYPE: params.rt1_kind}
+    for t in building_types[1:]:
+        kind[t] = kinds_rng.choice(NON_TRANSPORT_KINDS)
+    needs = [
+        (
+            EquipmentRequirement(COMMON_TYPE, 1),
+            *(EquipmentRequirement(type_name[i], need[i]) for i in sorted(need)),
+        )
+        for need in demand
+    ]
+    supply = {COMMON_TYPE: params.max_stations}
+    for i in used:
+        counts = sorted((d[i] for d in demand if i in d), reverse=True)
+        supply[type_name[i]] = sum(counts[: params.supply()])
+    return building_types, kind, needs, supply
+
+
+def _dedicated_equipment(params: GeneratorParams, kinds_rng: random.Random) -> _Equipment:
+    """One machine per station type: STATION_TYPE_k needs the one unit of type `rt<k>`."""
+    building_types = [f"rt{k + 1}" for k in range(params.station_types)]
+    kind = {t: kinds_rng.choice(NON_TRANSPORT_KINDS) for t in building_types}
+    needs: list[tuple[EquipmentRequirement, ...]] = [
+        (EquipmentRequirement(t, 1),) for t in building_types
+    ]
+    return building_types, kind, needs, dict.fromkeys(building_types, 1)
+
+
+def _ordered_pumps(params: GeneratorParams) -> list[PumpType]:
+    """The ordered pump types, one per `params.ordered()` item (distinct copies included)."""
+    pumps = []
+    for t, q in params.products:
+        copies = range(1, q + 1) if params.distinct_products else range(1, 2)
+        pumps += [pump_type(t).distinct_copy(n) for n in copies]
+    return pumps
+
+
 def _cell(rng: random.Random, params: GeneratorParams) -> tuple[int, int]:
     return (rng.randrange(params.rows), rng.randrange(params.cols))
 
@@ -201,7 +256,7 @@ def generate(params: GeneratorParams, seed: int, name: str = "case") -> Case:
     def stream(step: str) -> random.Random:
         return _stream(key, seed, step)
 
-    pumps = [pump_type(t) for t, _ in params.products]
+    pumps = _ordered_pumps(params)
     operations = _ordered_operations(pumps)
     by_type = {op.operation_type: op for op in operations}
     op_ids = [op.operation_type for op in operations]
@@ -218,38 +273,20 @@ def generate(params: GeneratorParams, seed: int, name: str = "case") -> Case:
         for offered in offers
     ]
 
-    # Steps 4-5: equipment types and units per station type; unused pool types vanish
-    # and the used ones are renumbered rt2, rt3, ... in pool order.
-    demand = _station_equipment(params, stream("equipment"))
-    used = sorted({i for d in demand for i in d})
-    type_name = {pool_index: f"rt{n + 2}" for n, pool_index in enumerate(used)}
-    building_types = [COMMON_TYPE] + [type_name[i] for i in used]
-    kinds_rng = stream("kinds")
-    kind = {COMMON_TYPE: params.rt1_kind}
-    for t in building_types[1:]:
-        kind[t] = kinds_rng.choice(NON_TRANSPORT_KINDS)
+    # Steps 4-6: equipment types, what each station type needs, and the supply.
+    if params.equipment == "dedicated":
+        building_types, kind, needs, supply = _dedicated_equipment(params, stream("kinds"))
+    else:
+        building_types, kind, needs, supply = _drawn_equipment(params, stream)
 
     setup_rng = stream("setup-times")
     station_types = []
-    for st, (caps, need) in enumerate(zip(capabilities, demand, strict=True)):
+    for st, (caps, need) in enumerate(zip(capabilities, needs, strict=True)):
         setup = (
             params.setup_time_min_s
             + (params.setup_time_max_s - params.setup_time_min_s) * setup_rng.random()
         )
-        equipment = (
-            EquipmentRequirement(COMMON_TYPE, 1),
-            *(EquipmentRequirement(type_name[i], need[i]) for i in sorted(need)),
-        )
-        station_types.append(
-            StationType(f"STATION_TYPE_{st + 1}", round(setup, 1), equipment, caps)
-        )
-
-    # Step 6 and supply: rt1 has exactly L units; every other type the sum of its N
-    # largest per-station-type demands (N = supply_stations, default L).
-    supply = {COMMON_TYPE: params.max_stations}
-    for i in used:
-        needs = sorted((d[i] for d in demand if i in d), reverse=True)
-        supply[type_name[i]] = sum(needs[: params.supply()])
+        station_types.append(StationType(f"STATION_TYPE_{st + 1}", round(setup, 1), need, caps))
 
     # Step 7: equipment types and units (spares and transporters included).
     equipment_types = [EquipmentType(t, kind[t], params.speed(kind[t])) for t in building_types]
@@ -322,7 +359,7 @@ def generate(params: GeneratorParams, seed: int, name: str = "case") -> Case:
         orders=(
             CustomerOrder(
                 ORDER_ID,
-                tuple(OrderItem(t, q) for t, q in params.products),
+                tuple(OrderItem(t, q) for t, q in params.ordered()),
                 customer=CUSTOMER,
                 earliest_start_s=0.0,
                 latest_finish_s=float(params.latest_finish_s),

@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from lmas_kg.generator.pumps import catalogue
+from lmas_kg.generator.pumps import catalogue, copy_id
 
 Products = tuple[tuple[str, int], ...]
 
@@ -29,6 +29,7 @@ DEFAULT_SPEEDS: tuple[tuple[str, float], ...] = (
 TIME_DISTRIBUTIONS = ("uniform", "normal")
 UNIT_PLACEMENTS = ("resource-area", "random")
 PART_MODES = ("per-operation", "none")
+EQUIPMENT_MODES = ("drawn", "dedicated")
 
 
 class GeneratorError(ValueError):
@@ -46,6 +47,10 @@ class GeneratorParams:
     """L (the thesis's lambda_op): units of `rt1`, so at most L stations at once."""
     products: Products
     """Ordered pump types with quantities, in order of appearance."""
+    distinct_products: bool = False
+    """Every unit ordered becomes a product type of its own (`pumps.copy_id`: the pump type's
+    DAG and base times under new operation type ids), ordered once: no two assemblies
+    share an operation type."""
 
     # --- operation distribution and processing times ---
     min_ops_per_station: int | None = None
@@ -57,6 +62,10 @@ class GeneratorParams:
     """`uniform` on that interval, or `normal` (sigma = spread / 2, clipped to it)."""
 
     # --- equipment (thesis 6.5 steps 4-6) ---
+    equipment: str = "drawn"
+    """`drawn`: thesis 6.5 steps 4-7 (rt1 plus drawn types and units). `dedicated`: station
+    type k needs one unit of a type of its own, `rt<k>`, which has one unit, so every
+    station type is one machine (a job shop); L must then equal S."""
     equipment_type_pool: int = 6
     """How many equipment types besides rt1 a station type may draw from (rt2 ...)."""
     types_per_station_mean: float = 2.0
@@ -109,8 +118,15 @@ class GeneratorParams:
         and cases that differ only in quantities (l1 and h1, l4 and h4, l7 and h7, ...)
         get the same factory: only `customer_order.json` differs.
         """
-        types = ",".join(t for t, _ in self.products)
+        types = ",".join(t for t, _ in self.ordered())
         return f"{self.station_types},{self.max_ops_per_station},{self.max_stations}|{types}"
+
+    def ordered(self) -> Products:
+        """The product types as ordered: `products`, or with `distinct_products` every unit
+        as a distinct copy of its own with quantity 1 (the first keeps the pump type's id)."""
+        if not self.distinct_products:
+            return self.products
+        return tuple((copy_id(t, n), 1) for t, q in self.products for n in range(1, q + 1))
 
     def supply(self) -> int:
         return self.max_stations if self.supply_stations is None else self.supply_stations
@@ -151,6 +167,13 @@ class GeneratorParams:
         ):
             if getattr(self, name) < 0:
                 raise GeneratorError(f"{name.replace('_', ' ')} must not be negative")
+        if self.equipment not in EQUIPMENT_MODES:
+            raise GeneratorError(f"equipment must be one of {', '.join(EQUIPMENT_MODES)}")
+        if self.equipment == "dedicated" and self.max_stations != self.station_types:
+            raise GeneratorError(
+                f"tuple {self.tuple_label}: with dedicated equipment every station type is "
+                "one machine, so L must equal S"
+            )
         if self.supply_stations is not None and self.supply_stations < 1:
             raise GeneratorError("supply stations must be at least 1")
         if self.rt1_kind not in NON_TRANSPORT_KINDS:

@@ -12,6 +12,11 @@ from functools import cache
 from importlib import resources
 
 
+def copy_id(name: str, n: int) -> str:
+    """The n-th distinct copy of a pump type or operation type: itself, then `<name>_COPY<n>`."""
+    return name if n == 1 else f"{name}_COPY{n}"
+
+
 @dataclass(frozen=True)
 class PumpOperation:
     operation_type: str
@@ -29,6 +34,22 @@ class PumpType:
     @property
     def base_time_sum_s(self) -> float:
         return sum(op.base_time_s for op in self.operations)
+
+    def distinct_copy(self, n: int) -> PumpType:
+        """The n-th distinct copy (ids by `copy_id`): the same DAG and base times under
+        new ids, so it shares no operation type with the pump type or its other variants."""
+        if n == 1:
+            return self
+        rename = {op.operation_type: copy_id(op.operation_type, n) for op in self.operations}
+        return PumpType(
+            id=copy_id(self.id, n),
+            family=self.family,
+            variant=self.variant,
+            operations=tuple(
+                PumpOperation(rename[op.operation_type], op.base_time_s) for op in self.operations
+            ),
+            precedence=tuple((rename[a], rename[b]) for a, b in self.precedence),
+        )
 
 
 @cache

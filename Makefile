@@ -35,8 +35,9 @@ format: setup
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
-# Java 17 (HermiT, OWL API) and Debian's Chromium (the operator page's browser test), installed
-# with apt-get when missing and we may (root, as on CI); otherwise those tests say what is missing.
+# Java 17 (HermiT, OWL API), Debian's Chromium (the operator page's browser test) and the
+# Mosquitto MQTT broker (the VDA 5050 device tests), installed with apt-get when missing and we
+# may (root, as on CI); otherwise those tests say what is missing.
 system-deps:
 	@command -v java >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  apt-get update -qq && apt-get install -y -qq openjdk-17-jre-headless >/dev/null; } || \
@@ -44,6 +45,10 @@ system-deps:
 	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  apt-get update -qq && apt-get install -y -qq chromium >/dev/null; } || \
 	  echo "note: no chromium: the browser test will be skipped"
+	@command -v mosquitto >/dev/null || [ -x /usr/sbin/mosquitto ] || { [ "$$(id -u)" = 0 ] && \
+	  command -v apt-get >/dev/null && apt-get update -qq && \
+	  apt-get install -y -qq mosquitto >/dev/null; } || \
+	  echo "note: no mosquitto: the device tests (tests/devices) will fail"
 
 test: lint system-deps
 	$(BIN)/pytest

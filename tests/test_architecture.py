@@ -35,6 +35,7 @@ def copy_of_the_code(tmp_path: Path) -> Path:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "static", "templates")
     shutil.copytree(ROOT / "lmas_kg", tmp_path / "lmas_kg", ignore=ignore)
     shutil.copytree(ROOT / "api", tmp_path / "api", ignore=ignore)
+    shutil.copytree(ROOT / "lmas_fleet", tmp_path / "lmas_fleet", ignore=ignore)
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     return tmp_path
 
@@ -71,6 +72,11 @@ def test_the_contract_holds_on_the_copy_the_next_tests_break(copy_of_the_code: P
             "api/lmas_api/deps.py",
             "import lmas_kg.planning.scheduler  # noqa",
             "the API never talks to a solver or an engine directly BROKEN",
+        ),
+        (  # the fleet simulator borrowing the master's VDA 5050 code
+            "lmas_fleet/protocol.py",
+            "import lmas_kg.devices.vda5050.messages  # noqa",
+            "the fleet simulator is a vehicle written from the VDA 5050 spec alone: no master",
         ),
     ],
 )

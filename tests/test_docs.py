@@ -8,7 +8,10 @@ from pathlib import Path
 
 from support.paths import ROOT
 
-CITING = ("lmas_kg", "api", "shapes", "queries", "holontology", "docs", "bench", "examples")
+CITING = (
+    "lmas_kg", "api", "lmas_fleet", "deploy", "shapes", "queries", "holontology", "docs", "bench",
+    "examples",
+)  # fmt: skip
 SUFFIXES = {".py", ".md", ".ttl", ".rq", ".js", ".html", ".css", ".xml"}
 DOC_REFERENCE = re.compile(r"\bdocs/([A-Za-z0-9_\-]+\.md)")
 

@@ -1,6 +1,7 @@
-"""The wheel: it carries the knowledge files (OWL, SHACL, SPARQL, catalog) and the example
-case inside the package, installs the web layer as `lmas_api` (not the global name `api`),
-and an installed copy finds all of it without the source checkout."""
+"""The wheel: it carries the knowledge files (OWL, SHACL, SPARQL, catalog), the example
+case and the VDA 5050 schemas inside the package, installs the web layer as `lmas_api` (not
+the global name `api`) and the fleet simulator as `lmas_fleet`, and an installed copy finds
+all of it without the source checkout."""
 
 from __future__ import annotations
 
@@ -35,6 +36,10 @@ def test_wheel_ships_ontology_shapes_queries_and_examples(wheel: Path) -> None:
         "lmas_kg/_knowledge/examples/pump-c1/shop_floor.json",
         "lmas_kg/_knowledge/examples/pump-c1/customer_order.json",
         "lmas_kg/reporting/floor.js",  # the shop-floor map's script (GET /floor.js, floor.html)
+        "lmas_kg/devices/vda5050/schemas/order.schema.json",  # VDA 5050's official schemas
+        "lmas_kg/devices/vda5050/schemas/state.schema.json",
+        "lmas_kg/devices/vda5050/schemas/LICENSE.txt",
+        "lmas_fleet/vehicle.py",  # the fleet simulator, beside the master code
     ):
         assert expected in names, expected
     assert any(n.startswith("lmas_kg/_knowledge/shapes/") and n.endswith(".ttl") for n in names)
@@ -44,7 +49,7 @@ def test_wheel_ships_ontology_shapes_queries_and_examples(wheel: Path) -> None:
 def test_wheel_installs_the_web_layer_as_lmas_api_not_api(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     tops = {n.split("/", 1)[0] for n in names if "/" in n and ".dist-info" not in n}
-    assert tops == {"lmas_kg", "lmas_api"}
+    assert tops == {"lmas_kg", "lmas_api", "lmas_fleet"}
     assert "lmas_api/main.py" in names
     assert "lmas_api/static/app.js" in names and "lmas_api/templates/index.html" in names
 
@@ -63,6 +68,8 @@ sys.path.insert(0, {str(target)!r})
 import lmas_kg, lmas_api.main
 from lmas_kg.knowledge.resources import knowledge_dir
 from lmas_kg.service.config import ServiceConfig
+from lmas_kg.devices.vda5050.schema import SCHEMA_DIR, validate
+assert SCHEMA_DIR.is_relative_to({str(target)!r}) and validate("state", {{}}), SCHEMA_DIR
 assert lmas_kg.__file__.startswith({str(target)!r}), lmas_kg.__file__
 assert lmas_api.main.__file__.startswith({str(target)!r}), lmas_api.main.__file__
 examples = ServiceConfig().examples_dir

@@ -74,6 +74,7 @@ def _add_simple_commands(sub: Subparsers) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from lmas_kg import __version__
     from lmas_kg.cli.competency import add_competency_parser
+    from lmas_kg.cli.fleet import add_fleet_parser
     from lmas_kg.cli.generate import add_generate_parser
     from lmas_kg.cli.run import add_run_parser
     from lmas_kg.cli.serve import add_serve_parser
@@ -89,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_parser(sub)
     add_competency_parser(sub)
     add_serve_parser(sub)
+    add_fleet_parser(sub)
     return parser
 
 

@@ -106,6 +106,20 @@ def add_run_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
         default=None,
         help="charge this many simulated seconds per re-plan instead (deterministic)",
     )
+    p.add_argument(
+        "--devices",
+        choices=("simulation", "vda5050"),
+        default="simulation",
+        help="the physical side: the built-in simulation (default) or VDA 5050 vehicles over "
+        "MQTT (the fleet simulator `lmas fleet` or real ones; needs --mqtt and --speed)",
+    )
+    p.add_argument("--mqtt", default=None, metavar="URL", help="the broker, mqtt[s]://host[:port]")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        help="simulated seconds per real second, paced (as `lmas fleet --speed`)",
+    )
     p.set_defaults(handler=_run)
     return p
 
@@ -173,6 +187,23 @@ def report(record: ExecutionRecord) -> str:
     return "\n".join(lines)
 
 
+def _fleet(args: argparse.Namespace) -> tuple[Any, Any] | None:
+    """With `--devices vda5050`: master control connected to the fleet (every vehicle
+    heard, its factsheet checked) and the execution's world factory for a schedule."""
+    if getattr(args, "devices", "simulation") != "vda5050":
+        return None
+    if not args.mqtt or not args.speed:
+        raise ValueError("--devices vda5050 needs --mqtt URL and --speed X (the fleet's)")
+    from lmas_kg.devices.mqtt import MqttSettings
+    from lmas_kg.devices.vda5050.fleet_world import VdaFleet, fleet_world
+    from lmas_kg.knowledge.case import Case, read_json_files
+
+    case = Case.from_json_files(read_json_files(Path(args.case_dir)))
+    master = VdaFleet(case, MqttSettings.from_url(args.mqtt, client_id="lmas-master"))
+    master.connect()
+    return master, lambda schedule: fleet_world(master, schedule)
+
+
 def _run(args: argparse.Namespace) -> int:
     from lmas_kg.disruption import FailureSpecError, parse_failure
     from lmas_kg.knowledge.case import Case, read_json_files
@@ -205,6 +236,11 @@ def _run(args: argparse.Namespace) -> int:
         "charge_s": getattr(args, "charge_s", None),
     }
     try:
+        fleet = _fleet(args)
+    except (OSError, ValueError) as exc:
+        print(f"lmas run: {exc}", file=sys.stderr)
+        return 1
+    try:
         schedule = Schedule.read(Path(args.schedule)) if args.schedule else None
         record = run_case(
             args.case_dir,
@@ -228,10 +264,15 @@ def _run(args: argparse.Namespace) -> int:
                 "charge_s": disruption["charge_s"],
                 "seed": args.seed,
             },
+            speed=getattr(args, "speed", None),
+            devices=None if fleet is None else fleet[1],
         )
-    except (RunError, NoiseError, OSError, ValueError) as exc:
+    except (RunError, NoiseError, OSError, ValueError, RuntimeError) as exc:
         print(f"lmas run: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if fleet is not None:
+            fleet[0].close()
     out = Path(args.output) if args.output else Path(args.case_dir) / "run"
     case_dir = Path(args.case_dir)
     case = Case.from_json_files(read_json_files(case_dir), name=case_dir.name)

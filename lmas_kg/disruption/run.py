@@ -12,13 +12,13 @@ from typing import Any, Protocol
 from lmas_kg.disruption.plan_store import default_iris, put_in_force, store_plan
 from lmas_kg.disruption.spec import FailureSpec
 from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.floor_account import FloorAccount
 from lmas_kg.holons.transitions import state_iri
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.simulation.physics import World
 
 LOCAL_FIX = "LOCAL_FIX"
 REORGANIZATION = "REORGANIZATION"
@@ -163,7 +163,7 @@ class SwitchHolon(Protocol):
     @property
     def system(self) -> HolonSystem: ...
     @property
-    def world(self) -> World: ...
+    def world(self) -> FloorAccount: ...
     @property
     def clock(self) -> Clock: ...
 

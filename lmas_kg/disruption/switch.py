@@ -27,6 +27,7 @@ forward again gives the same run.
 from __future__ import annotations
 
 import copy
+import logging
 from collections.abc import Iterable
 from typing import Any
 
@@ -45,9 +46,10 @@ from lmas_kg.disruption.run import (
     unit_holon,
     unit_iri,
 )
-from lmas_kg.disruption.spec import FailureSpec, check_failure
+from lmas_kg.disruption.spec import FailureSpec, FailureSpecError, check_failure
 from lmas_kg.holons.bus import ProcessingDone, SetupDone
 from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.floor_account import FloorAccount
 from lmas_kg.holons.sparql import render
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.query_files import (
@@ -64,13 +66,14 @@ from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
 from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.engine import Execution
-from lmas_kg.simulation.physics import World
 
 _WHILE = {
     "standing": "station formed",
     "forming": "station forming",
     "none": "unit not in a station",
 }
+
+log = logging.getLogger(__name__)
 
 
 class SwitchMechanism:
@@ -115,6 +118,7 @@ class SwitchMechanism:
         self.system.bus.subscribe(ProcessingDone, self._before_done, first=True)
         self.system.subscribe(ProcessingDone, self._after_done)
         self.system.subscribe(SetupDone, self._after_setup)
+        self.world.on_failure = self._reported
         for spec in self.specs:
             self._arm_spec(spec)
 
@@ -154,6 +158,14 @@ class SwitchMechanism:
         self.specs.append(spec)
         self._arm_spec(spec)
 
+    def _reported(self, unit: str, why: str) -> None:
+        """A failure the physical side saw (a vehicle's FATAL error or lost connection):
+        handled now, as an injected one with the automatic choice of strategy."""
+        try:
+            self.add(FailureSpec(local_id(unit), self.clock.now))
+        except FailureSpecError as exc:
+            log.warning("unit %s failed (%s) and cannot be handled: %s", local_id(unit), why, exc)
+
     # ------------------------------------------------------------------ what others read
 
     @property
@@ -161,7 +173,7 @@ class SwitchMechanism:
         return self.ex.system
 
     @property
-    def world(self) -> World:
+    def world(self) -> FloorAccount:
         return self.ex.world
 
     @property

@@ -12,7 +12,7 @@ import itertools
 import json
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +22,7 @@ from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.plan_graph import store_schedule
 from lmas_kg.planning.schedule import Schedule
-from lmas_kg.simulation.engine import Execution
+from lmas_kg.simulation.engine import Execution, WorldFactory
 from lmas_kg.simulation.noise import NoiseModel
 from lmas_kg.simulation.record import ExecutionRecord, build_record
 
@@ -146,6 +146,7 @@ def run_schedule(
     units: Iterable[UnitArrival] = (),
     maintenance: Iterable[MaintenanceWindow] = (),
     cancels: Iterable[OrderCancel] = (),
+    devices: Callable[[Schedule], WorldFactory] | None = None,
 ) -> ExecutionRecord:
     """Execute `schedule` for the case in the store's knowledge graph; the plan graph is
     replaced by the schedule first. `failures` (`lmas_kg.disruption.FailureSpec`s) are
@@ -155,12 +156,14 @@ def run_schedule(
     takes them), and so are the equipment changes: `units` added, units out for
     `maintenance` (a re-plan at each end of the window), and the orders cancelled
     (`cancels`, after the other changes at their time); the record's
-    `extra.live_replans` says how each went."""
+    `extra.live_replans` says how each went. `devices` builds the physical side for the
+    schedule instead of the simulation (e.g. the VDA 5050 fleet, lmas_kg.devices)."""
     model = NoiseModel.parse(noise, seed) if isinstance(noise, str) or noise is None else noise
     store_schedule(store, schedule)
-    ex = Execution(store, case, noise=model, speed=speed)
+    world = None if devices is None else devices(schedule)
+    ex = Execution(store, case, noise=model, speed=speed, world=world)
     smh = None
-    if failures:
+    if failures or devices is not None:  # a device may report a failure itself
         from lmas_kg.disruption import SwitchMechanism
 
         smh = SwitchMechanism(ex, schedule, list(failures), **(disruption or {}))
@@ -319,10 +322,12 @@ def run_case(
     units: Iterable[UnitArrival] = (),
     maintenance: Iterable[MaintenanceWindow] = (),
     cancels: Iterable[OrderCancel] = (),
+    speed: float | None = None,
+    devices: Callable[[Schedule], WorldFactory] | None = None,
 ) -> ExecutionRecord:
     """Load, validate, plan (unless `schedule` is given), simulate and report; `failures`,
     `disruption`, `orders`, `live`, `units`, `maintenance` and `cancels` as in `run_schedule`;
-    `animation` as in `write_outputs`."""
+    `animation` as in `write_outputs`; `speed` and `devices` as in `run_schedule`."""
     from lmas_kg.knowledge.loading import load_case
     from lmas_kg.knowledge.violations import InvalidInput
 
@@ -345,7 +350,7 @@ def run_case(
     record = run_schedule(
         store, case, schedule, noise=noise, seed=seed, failures=failures,
         disruption=disruption, orders=orders, live={"threads": threads} | (live or {}),
-        units=units, maintenance=maintenance, cancels=cancels,
+        units=units, maintenance=maintenance, cancels=cancels, speed=speed, devices=devices,
     )  # fmt: skip
     record.extra["planning_wall_s"] = round(plan_wall, 3)
     if out_dir is not None:

@@ -15,6 +15,7 @@ from typing import Any
 from lmas_kg.holons import broker, equipment, order, part, station, subassembly
 from lmas_kg.holons.bus import SimulationStarted
 from lmas_kg.holons.context import HolonSystem
+from lmas_kg.holons.floor_account import FloorAccount
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.store import KnowledgeStore
@@ -23,6 +24,9 @@ from lmas_kg.simulation.noise import NoiseModel
 from lmas_kg.simulation.physics import World
 
 RULE_MODULES = (order, station, equipment, subassembly, part)
+# what builds the physical side on the execution's clock: the simulation's World by
+# default, or a device adapter (lmas_kg.devices) the entry point hands in
+WorldFactory = Callable[[Clock, Case], FloorAccount]
 
 
 class Execution:
@@ -33,10 +37,12 @@ class Execution:
         *,
         noise: NoiseModel | None = None,
         speed: float | None = None,
+        world: WorldFactory | None = None,
     ) -> None:
         self.store = store
         self.case = case
         self.noise = noise
+        self._world = world or (lambda clock, case: World(clock, case, self.noise))
         self.clock = Clock(speed)
         self.wall_time_s = 0.0
         # called after every (re)build with the execution, e.g. the switch mechanism holon
@@ -48,7 +54,7 @@ class Execution:
         self._build()
 
     def _build(self) -> None:
-        self.world = World(self.clock, self.case, self.noise)
+        self.world = self._world(self.clock, self.case)
         self.system = HolonSystem(self.store, self.clock, self.world)
         self.system.subscribe(SimulationStarted, self._running)
         for module in RULE_MODULES:

@@ -9,104 +9,33 @@ graph's snapshot is compared with.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
-
 from lmas_kg.holons.bus import (
     EmptyTravelDone,
-    Event,
     MoveArrived,
     ProcessingDone,
     SetupDone,
     TransportDone,
 )
-from lmas_kg.holons.context import LocalSchedules
-from lmas_kg.knowledge import namespaces as ns
+from lmas_kg.holons.floor_account import EmptyTrip, FloorAccount, Span, StationRecord, cell_of
 from lmas_kg.knowledge.case import Case
 from lmas_kg.knowledge.query_files import local_id
-from lmas_kg.simulation.clock import Clock, Timer
+from lmas_kg.simulation.clock import Clock
 from lmas_kg.simulation.noise import NoiseModel
+
+__all__ = ["SNAP_S", "EmptyTrip", "Span", "StationRecord", "World", "cell_of"]
 
 SNAP_S = 1e-6
 
-Span = tuple[float, float | None]  # an activity's start and end (None while under way)
 
-
-def cell_of(cell_iri: str) -> tuple[int, int]:
-    r, c = local_id(cell_iri).split("_")
-    return int(r), int(c)
-
-
-@dataclass
-class EmptyTrip:
-    """A transporter's trip with nothing on board, to the pick-up of its next transport."""
-
-    unit: str  # IRI
-    from_cell: tuple[int, int]
-    to_cell: tuple[int, int]
-    start: float
-    end: float | None = None  # None while under way
-
-
-@dataclass
-class StationRecord:
-    members: list[str] = field(default_factory=list)
-    setup_start: float | None = None
-    ready: float | None = None
-    dissolve: float | None = None
-    # the operator's resetups after the formation: (start, ready again; None while setting up)
-    resetups: list[Span] = field(default_factory=list)
-
-
-class World:
+class World(FloorAccount):
     def __init__(self, clock: Clock, case: Case, noise: NoiseModel | None = None) -> None:
+        super().__init__(case)
         self.clock = clock
-        self.case = case
         self.noise = noise
-        self._local: LocalSchedules | None = None  # set by bind()
-        self._publish: Callable[[Event], None] | None = None
-        self.running: dict[str, tuple[Timer, float]] = {}  # op -> (completion timer, end)
-        self.held: dict[str, float] = {}  # op -> remaining processing time while paused
-        self.in_motion: set[str] = set()  # units and sub-assemblies on the way
-        self.stations: dict[str, StationRecord] = {}
-        self.moves: dict[str, Span] = {}
-        self.transports: dict[str, Span] = {}
-        self.empty_trips: list[EmptyTrip] = []
-        self.setting_up: set[str] = set()
-        self._speed = {e.id: e.speed_m_s for e in case.equipment_types}
-        self._type = {u.id: u.equipment_type for u in case.equipment}
-        # unit or sub-assembly IRI -> cell IRI
-        self.where: dict[str, str] = {
-            ns.instance_iri("equipment", u.id): ns.cell_iri(*u.location) for u in case.equipment
-        }
-
-    def add_units(self, case: Case) -> None:
-        """Units of `case` the world does not know yet (added during the run): at their
-        initial cells from now on."""
-        self.case = case
-        self._speed |= {e.id: e.speed_m_s for e in case.equipment_types}
-        for u in case.equipment:
-            if u.id not in self._type:
-                self._type[u.id] = u.equipment_type
-                self.where[ns.instance_iri("equipment", u.id)] = ns.cell_iri(*u.location)
-
-    def bind(self, local: LocalSchedules, publish: Callable[[Event], None]) -> None:
-        self._local = local
-        self._publish = publish
 
     @property
-    def local(self) -> LocalSchedules:
-        """The holons' local schedules: what each activity commanded is."""
-        if self._local is None:
-            raise RuntimeError("the world is not bound to the holons yet (bind)")
-        return self._local
-
-    @property
-    def publish(self) -> Callable[[Event], None]:
-        """How the world reports on the holons' bus."""
-        if self._publish is None:
-            raise RuntimeError("the world is not bound to the holons yet (bind)")
-        return self._publish
+    def now(self) -> float:
+        return self.clock.now
 
     # -- durations -------------------------------------------------------------
 
@@ -184,9 +113,6 @@ class World:
         self.setting_up.discard(station)
         return True
 
-    def dissolve(self, station: str) -> None:
-        self.stations.setdefault(station, StationRecord()).dissolve = self.clock.now
-
     def move(self, move: str) -> None:
         m = self.local.moves[move]
         self.moves[move] = (self.clock.now, None)
@@ -207,15 +133,6 @@ class World:
         self.clock.cancel_where(lambda t: t.fn == publish and t.args in arrivals)
         self.in_motion.discard(unit)
 
-    def arrived(self, move: str) -> None:
-        m = self.local.moves[move]
-        now = self.clock.now
-        start = self.moves.get(move, (now, None))[0]
-        self.moves[move] = (start, now)
-        self.in_motion.discard(m.unit)
-        self.where[m.unit] = m.to_cell
-        self.stations.setdefault(m.station, StationRecord()).members.append(m.unit)
-
     def transport(self, transport: str) -> None:
         t = self.local.transports[transport]
         self.transports[transport] = (self.clock.now, None)
@@ -234,7 +151,7 @@ class World:
         self.publish(TransportDone(transport))
 
     def travel_empty(self, unit: str, from_cell: str | None, to_cell: str) -> None:
-        speed = self._speed.get(self._type.get(local_id(unit), ""), 1.0) or 1.0
+        speed = self.speed_of(unit)
         a, b = cell_of(from_cell) if from_cell else cell_of(to_cell), cell_of(to_cell)
         travel = self.case.shop_floor.distance_m(a, b) / speed
         self.where.pop(unit, None)

@@ -7,6 +7,7 @@ benchmark case; every schedule goes through `check_schedule`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 
 import pytest
@@ -14,11 +15,13 @@ from ortools.sat.python import cp_model
 
 from lmas_kg.generator.cases import benchmark_case
 from lmas_kg.generator.generate import generate
+from lmas_kg.generator.params import DEFAULT_SPEEDS
 from lmas_kg.knowledge.case import Case, read_json_files
 from lmas_kg.planning.checker import check_schedule
 from lmas_kg.planning.cpsat import realised_or_none, tighten
 from lmas_kg.planning.greedy import greedy, greedy_exact
 from lmas_kg.planning.instance import Instance
+from lmas_kg.planning.interval_model import fits, solve_interval
 from lmas_kg.planning.problem import PlanningProblem, PlanningState
 from lmas_kg.planning.progress import Progress
 from lmas_kg.planning.realise import Unrealisable, realise
@@ -280,3 +283,53 @@ def test_a_candidate_that_cannot_have_exact_times_is_dropped_not_fatal():
     assert realised_or_none(inst, too_early, notes) is None
     assert notes and notes[0].startswith("a restart's plan dropped")
     assert tighten(inst, too_early, time.monotonic() + 1.0, 1, None) is None
+
+
+def _job_shop(pumps: int = 2) -> Case:
+    """A classic job shop from the generator: 16 one-unit machines (`dedicated`), each
+    offering one of pump A_1's 16 operation types; no setup, trips under 0.1 s."""
+    params = dataclasses.replace(
+        benchmark_case("l3").params(products=(("PUMP_TYPE_A_1", pumps),)),
+        station_types=16, max_ops_per_station=1, max_stations=16, equipment="dedicated",
+        setup_time_min_s=0.0, setup_time_max_s=0.0,
+        speeds=tuple((kind, 100_000.0) for kind, _ in DEFAULT_SPEEDS),
+    )  # fmt: skip
+    return generate(params, 0, name="jobshop16")
+
+
+def test_the_interval_model_plans_a_job_shop_at_least_as_well_as_the_slot_model() -> None:
+    """Up to a tick per transport: the interval model charges every hop between two
+    machines at least one tick (0.1 s), where the slot model may put two stations on one
+    cell in turn and need no transport."""
+    case = _job_shop()
+    inst = Instance.build(PlanningProblem.from_case(case))
+    hint = greedy(inst)
+    assert hint is not None
+    sol, status = solve_interval(inst, hint, 5.0, 1)
+    assert sol is not None and status in ("OPTIMAL", "FEASIBLE")
+    interval = realise(inst, sol).schedule
+    _valid(case, interval)
+    slots = slot_pool(inst, hint)
+    model = PlanningModel(inst, slots, horizon=hint.makespan)
+    mapping = map_hint(inst, slots, hint)
+    assert mapping is not None
+    model.add_hint(hint, mapping)
+    res = model.solve(2.0, 1)
+    assert res.solution is not None
+    slot = realise(inst, res.solution).schedule
+    hops = max(len(a.operations) for a in inst.problem.assemblies)
+    assert interval.makespan_s <= slot.makespan_s + 0.1 * hops
+    assert interval.makespan_s <= realise(inst, hint).schedule.makespan_s
+
+
+def test_the_search_races_the_interval_model_on_job_shops_only() -> None:
+    job_shop = _job_shop()
+    assert fits(PlanningProblem.from_case(job_shop))
+    s = plan(job_shop, time_limit_s=3, threads=1)
+    _valid(job_shop, s)
+    assert any(n.startswith("interval model") for n in s.extra["search"]["notes"])
+    for cid in ("l3", "h3"):  # every station type needs rt1: units move between types
+        thesis = PlanningProblem.from_case(generate(benchmark_case(cid).params(), 0, name=cid))
+        assert not fits(thesis)
+    s = plan(_case(), time_limit_s=1)
+    assert not any(n.startswith("interval model") for n in s.extra["search"]["notes"])

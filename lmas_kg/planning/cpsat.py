@@ -4,6 +4,16 @@ The pipeline of `search` (docs/planning.md, "The search"), all in integer ticks
 (`problem.TICKS_PER_S`):
 1. `instance.Instance`: the problem in ticks, the cluster of candidate cells, the allowances;
 2. `greedy.greedy`: the first plan (well under a second), then `greedy.grasp` restarts;
+   right after the first plan (before the bounds, which may take seconds), on a
+   job-shop-like case (`interval_model.fits`: from scratch, makespan, every equipment
+   type serving one station type, a cell for each of its machines; not a small case), the
+   interval model hinted with the greedy plan, until `INTERVAL_SHARE` of the limit (at
+   least 15 % of it) or a stall. Chosen by these figures because there stations never
+   need to dissolve, so machines formed once and kept lose nothing, and CP-SAT's interval
+   propagation on that job shop beats the slot model's station slots (job shop
+   `<51,1,51>`: optimal for its model in 0.2 s, where the slot path stalled far above).
+   Its plan is kept only when `_improves` says it is better, so the others still win
+   where they do;
 3. `slot_model.PlanningModel`: CP-SAT over a pool of optional station slots, hinted with
    the best restart (small cases: the exact model, which can prove the optimum);
 4. `realise.realise`: concrete units and transporters, moves and transports;
@@ -18,6 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from lmas_kg.planning import interval_model
 from lmas_kg.planning.greedy import best_greedy, grasp, greedy
 from lmas_kg.planning.instance import Instance, Solution
 from lmas_kg.planning.objective import (
@@ -46,6 +57,7 @@ CANDIDATES = 3  # station types per operation in the CP model of flexible cases.
 CANDIDATES_ABOVE = 8.0  # ...when operations have more options than this on average
 EXACT_MAX_OPS = 10  # the exact model (all cells, explicit routing) up to this size...
 EXACT_MAX_SLOTS = 32  # ...and this many slots (one per operation and capable type)
+INTERVAL_SHARE = 0.5  # the interval model (job shops) runs until this share of the limit
 
 
 @dataclass
@@ -90,6 +102,12 @@ def search(
     best, best_sched = hint, real0.schedule
     tracker.solution(_ms(best_sched), "greedy")
     notes.append(f"greedy makespan {_ms(best_sched):.1f} s")
+    if interval_model.fits(problem) and not is_small(problem):  # before the bounds: docstring
+        best, best_sched = _interval_phase(
+            inst, best, best_sched,
+            max(t0 + INTERVAL_SHARE * time_limit_s, time.monotonic() + 0.15 * time_limit_s),
+            threads, tracker, seed, notes,
+        )  # fmt: skip
     if after_first is not None:
         after_first()  # e.g. the lower bounds, once a first schedule is in hand
     if is_small(problem):
@@ -177,6 +195,35 @@ def search(
         tracker.best_solution_s,
         notes + ([] if not optimal else ["restricted model solved to optimality"]),
     )
+
+
+def _interval_phase(
+    inst: Instance,
+    best: Solution,
+    best_sched: Schedule,
+    deadline: float,
+    threads: int,
+    tracker: ProgressTracker,
+    seed: int,
+    notes: list[str],
+) -> tuple[Solution, Schedule]:
+    """The interval model (`interval_model`) hinted with the incumbent until `deadline`
+    (or a stall); its plan replaces the incumbent only when `_improves` says it is better."""
+    tracker.set_phase("interval")
+    limit = deadline - time.monotonic()
+    if limit < 0.2:
+        return best, best_sched
+    stall = max(2.0, 0.4 * limit)  # a stall: 40 % of its share without a better plan
+    t = time.monotonic()
+    sol, status = interval_model.solve_interval(
+        inst, best, limit, threads, tracker, seed=seed, stall_s=stall
+    )
+    notes.append(f"interval model {status} in {time.monotonic() - t:.1f} s")
+    sched = None if sol is None else realised_or_none(inst, sol, notes)
+    if sol is not None and sched is not None and _improves(inst.problem, sched, best_sched):
+        notes.append(f"interval model: {_ms(best_sched):.1f} -> {_ms(sched):.1f} s")
+        return sol, sched
+    return best, best_sched
 
 
 def realised_or_none(inst: Instance, cand: Solution, notes: list[str]) -> Schedule | None:

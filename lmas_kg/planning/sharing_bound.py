@@ -49,9 +49,9 @@ _RESOLUTION_S = 1.0
 _RESOLUTION_SHARE = 1e-4
 # rounds of set cuts (cycles and overfull chains of the LP's stations) per trial makespan
 _CUT_ROUNDS = 40
-# node pairs the edges are drawn from, at most (h9: 0.3 M; its mix x4: 5 M pairs, a graph
+# node pairs the edges are drawn from, at most (h9: 0.3 M; its mix x2: 1.25 M, x4: 5 M, a graph
 # of gigabytes and minutes): beyond it the part gives the other parts' bound
-_MAX_PAIRS = 2_000_000
+_MAX_PAIRS = 600_000
 
 
 @dataclass(frozen=True)

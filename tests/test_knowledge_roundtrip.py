@@ -67,6 +67,22 @@ def test_extra_fields_are_kept_everywhere(store, files, tmp_path):
     assert read_json_files(tmp_path) == files
 
 
+def test_a_units_vda5050_identity_is_knowledge_and_comes_back(store, files, tmp_path):
+    identity = {"manufacturer": "ACME", "serial_number": "AGV-0042"}
+    files["assembly_equipment.json"][2]["vda5050"] = identity
+    load_case(store, files)
+    unit = ns.instance_iri("equipment", files["assembly_equipment.json"][2]["id"])
+
+    def values(name: str) -> list[str]:
+        return [o.value for o in store.objects(unit, ns.FLERMO + name, ns.KNOWLEDGE_GRAPH)]
+
+    assert (values("vdaManufacturer"), values("vdaSerialNumber")) == (["ACME"], ["AGV-0042"])
+    assert values("extraFields") == []  # a property of the unit, not an extra field
+    assert read_case(store).equipment[2].vda5050 is not None
+    export_case(store, tmp_path)
+    assert read_json_files(tmp_path) == files
+
+
 def test_order_of_lists_that_carry_meaning_is_kept(store, files):
     ops = files["assembly_type.json"][0]["operations"]
     ops.reverse()

@@ -9,9 +9,11 @@ import dataclasses
 import json
 
 import pytest
+from rdflib.namespace import SH
 
+from lmas_kg.knowledge import validation
 from lmas_kg.knowledge.case import Case, CustomerOrder, Orders
-from lmas_kg.knowledge.loading import load_case, read_case, submit_orders
+from lmas_kg.knowledge.loading import load_case, prepare_orders, read_case, submit_orders
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.validation import check_case
 from lmas_kg.knowledge.violations import InvalidInput
@@ -109,3 +111,26 @@ def test_later_orders_and_new_settings_are_checked_against_the_case_as_it_is_now
         submit_orders(store, settings)
     assert [o.id for o in read_case(store).orders.orders] == ["ORDER_1", "OK_0", "OK_1", "OK_2"]
     assert isinstance(read_case(store).orders.orders[-1], CustomerOrder)
+
+
+def test_the_first_order_is_checked_against_the_mapping_prepared_at_the_load():
+    """`prepare_orders` maps the stored case without its orders ahead of the first order
+    (about 0.1 s on h9, which the first order paid): the order's check finds it memoised."""
+    store = KnowledgeStore()
+    load_case(store, tiny_files())
+    validation._map_without_orders.cache_clear()  # no earlier test's mapping of the case
+    prepare_orders(store)
+    before = validation._map_without_orders.cache_info()
+    submit_orders(store, order())
+    after = validation._map_without_orders.cache_info()
+    assert (after.hits, after.misses) == (before.hits + 1, before.misses)
+
+
+def test_the_shapes_sparql_is_one_line():
+    """pyshacl checks a query's text before each run in a time that grows with its lines
+    times its length: the shapes' queries are made compact when they are read."""
+    queries = [
+        str(q) for p in (SH.select, SH.ask) for q in validation.shapes_graph().objects(None, p)
+    ]
+    assert queries
+    assert not [q for q in queries if "\n" in q]

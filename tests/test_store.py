@@ -1,5 +1,7 @@
 """The store: named graphs, the ontology loaded at start, atomic writes, persistence on disk."""
 
+import gc
+
 import pyoxigraph as ox
 import pytest
 
@@ -212,6 +214,28 @@ EXECUTION = f"<{ns.EXECUTION_GRAPH}>"
         ("CLEAR NAMED", True),
         (f"WITH {EXECUTION} DELETE {{ ?s ?p ?o }} WHERE {{ ?s ?p ?o }}", True),
         ("INSERT DATA { GRAPH flermo:other { <urn:a> <urn:b> 1 } }", True),  # not read here
+        # what a pattern only reads does not count: holons made from the knowledge graph
+        (
+            f"INSERT {{ GRAPH {EXECUTION} {{ ?x a <urn:h> }} }} WHERE {{ GRAPH {KG} {{ ?x a "
+            f"<urn:t> FILTER NOT EXISTS {{ GRAPH {EXECUTION} {{ ?x ?p ?o }} }} }} }}",
+            False,
+        ),
+        (
+            f"INSERT {{ GRAPH {KG} {{ ?x a <urn:h> }} }} "
+            f"WHERE {{ GRAPH {EXECUTION} {{ ?x ?p ?o }} }}",
+            True,
+        ),
+        (f"DELETE WHERE {{ GRAPH {KG} {{ <urn:a> ?p ?o }} }}", True),  # its pattern is written
+        (
+            f"# a {{ and GRAPH {EXECUTION} in a comment\nDELETE {{ GRAPH {KG} {{ ?s ?p ?o }} }} "
+            f"WHERE {{ GRAPH {KG} {{ ?s ?p '}}' }} }}",
+            True,
+        ),
+        (  # a quote in a comment, a `#` in an IRI and in a string
+            f"# the holons' graph, not GRAPH {KG}\n"
+            f"INSERT DATA {{ GRAPH {EXECUTION} {{ <urn:a#b> <urn:b> '#' }} }}",
+            False,
+        ),
     ],
 )
 def test_the_knowledge_version_moves_on_every_write_that_may_touch_the_case(update, touches):
@@ -238,3 +262,15 @@ def test_the_case_read_follows_every_change_of_the_knowledge_graph():
         f"WHERE {{ GRAPH {KG} {{ ?o a flermo:CustomerOrder ; flermo:priority ?p }} }}"
     )
     assert read_case(store).orders.orders[0].priority == 7
+
+
+def test_a_new_store_is_never_taken_for_one_gone_before() -> None:
+    """What is memoised per store (the case read) is keyed by `changes_id`: a store made
+    after another was dropped must not share its id (an `id()` would be reused)."""
+    seen = set()
+    for _ in range(20):
+        store = KnowledgeStore()
+        assert store.changes_id not in seen
+        seen.add(store.changes_id)
+        del store
+        gc.collect()

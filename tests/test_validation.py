@@ -50,6 +50,12 @@ def drop_units(type_id: str) -> Callable[[Files], None]:
     return mutate
 
 
+def vehicle(files: Files, i: int, serial: str, manufacturer: str = "ACME") -> None:
+    """Give unit `i` a VDA 5050 identity."""
+    unit = files["assembly_equipment.json"][i]
+    unit["vda5050"] = {"manufacturer": manufacturer, "serial_number": serial}
+
+
 def second_assembly_type(files: Files) -> None:
     files["assembly_type.json"].append(
         {"id": "PUMP_X", "operations": [{"operation_type": "C_1_1", "base_time_s": 5.0}]}
@@ -154,6 +160,16 @@ CASES: list[tuple[str, Callable[[Files], Any], tuple[str, str, str]]] = [
         "a part listed twice",
         lambda fs: ops(fs)[4]["parts"].append("PART_C_1_IMPELLER"),
         ("assembly_type.json", "/0/operations/4/parts/2", "duplicate-entry"),
+    ),
+    (
+        "VDA 5050 serial number with a slash",
+        lambda fs: vehicle(fs, 2, "AGV/7"),
+        ("assembly_equipment.json", "/2/vda5050/serial_number", "vda5050-name"),
+    ),
+    (
+        "VDA 5050 identity without a manufacturer",
+        lambda fs: fs["assembly_equipment.json"][2].update(vda5050={"serial_number": "AGV-7"}),
+        ("assembly_equipment.json", "/2/vda5050/manufacturer", "required"),
     ),
     # -- SHACL: ids resolve ---------------------------------------------------------------
     (
@@ -320,6 +336,11 @@ CASES: list[tuple[str, Callable[[Files], Any], tuple[str, str, str]]] = [
         lambda fs: st(fs, 0)["equipment"].append({"equipment_type": "rt1", "count": 1}),
         ("station_type.json", "/0/equipment/2", "requirement-unique"),
     ),
+    (
+        "two units under one VDA 5050 identity",
+        lambda fs: [vehicle(fs, 0, "AGV-7"), vehicle(fs, 3, "AGV-7")],
+        ("assembly_equipment.json", "/3/vda5050/serial_number", "vda5050-identity-unique"),
+    ),
     # -- SHACL: can it ever be scheduled? ------------------------------------------------
     (
         "an ordered operation no station type offers",
@@ -383,6 +404,19 @@ def test_bad_input_is_reported_and_stores_nothing(name, mutation, expected, load
         load_case(store, files)
     assert expected in _keys(caught.value.violations)
     assert set(store.quads()) == before
+
+
+def test_a_shared_vda5050_identity_names_both_units_and_the_rule():
+    def shared(fs: Files) -> None:
+        vehicle(fs, 0, "AGV-7")
+        vehicle(fs, 3, "AGV-7")
+        vehicle(fs, 4, "AGV-7", manufacturer="OTHER")  # another manufacturer's AGV-7: fine
+
+    [v] = [v for v in validate_files(_mutated(shared)) if v.rule == "vda5050-identity-unique"]
+    assert v.message == (
+        "The unit 'rt2_1' has the VDA 5050 identity ACME/AGV-7 of the unit 'rt1_1'; each "
+        "vehicle needs a serial number of its own among its manufacturer's."
+    )
 
 
 def test_messages_name_the_ids_of_the_files():

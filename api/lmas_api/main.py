@@ -45,6 +45,10 @@ def service_config(settings: Settings) -> ServiceConfig:
         live_mode=settings.live_mode,
         plan_threads=settings.plan_threads,
         default_speed=settings.simulation_speed,
+        devices=settings.devices,
+        mqtt_url=settings.mqtt,
+        device_speed=settings.device_speed,
+        settle_heap=True,
         sparql=EndpointConfig(
             timeout_s=settings.sparql_timeout_s,
             max_result_bytes=settings.sparql_max_result_bytes,

@@ -39,6 +39,9 @@ class Settings:
     live_mode: str = "replan"  # replan | insert | append | auto (an order may ask otherwise)
     plan_threads: int = 2
     simulation_speed: float = 60.0
+    devices: str = "simulation"  # or "vda5050": the vehicles at the `mqtt` broker
+    mqtt: str | None = None
+    device_speed: float | None = None  # the fleet's simulated seconds per real second
 
     @property
     def store_path(self) -> Path | None:

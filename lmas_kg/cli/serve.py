@@ -1,4 +1,5 @@
-"""`lmas serve [--store DIR] [--host H] [--port P]`: run the service with uvicorn."""
+"""`lmas serve [--store DIR] [--host H] [--port P] [--devices vda5050 --mqtt URL --speed X]`:
+run the service with uvicorn."""
 
 from __future__ import annotations
 
@@ -32,6 +33,14 @@ def add_serve_parser(subparsers: Subparsers) -> argparse.ArgumentParser:
     p.add_argument("--live-time-limit", type=float, default=None, dest="live_time_limit_s",
                    help="seconds a re-plan for orders arriving during a run may take "
                         "(default 3)")  # fmt: skip
+    p.add_argument("--devices", choices=("simulation", "vda5050"), default=None,
+                   help="the execution's physical side: the built-in simulation (default) or "
+                        "VDA 5050 vehicles over MQTT (needs --mqtt and --speed)")  # fmt: skip
+    p.add_argument("--mqtt", default=None, metavar="URL",
+                   help="the vehicles' broker, mqtt[s]://host[:port]")  # fmt: skip
+    p.add_argument("--speed", type=float, default=None, dest="device_speed",
+                   help="with --devices vda5050: simulated seconds per real second, the "
+                        "fleet's (every start runs at it)")  # fmt: skip
     p.add_argument("--log-level", default="info")
     p.set_defaults(handler=run_serve)
     return p
@@ -53,6 +62,9 @@ def run_serve(args: argparse.Namespace) -> int:
             sparql_timeout_s=args.sparql_timeout_s,
             plan_time_limit_s=args.plan_time_limit_s,
             live_time_limit_s=args.live_time_limit_s,
+            devices=args.devices,
+            mqtt=args.mqtt,
+            device_speed=args.device_speed,
         )
         service_config(settings)  # the domain's checks of the settings, before starting
     except ValueError as exc:

@@ -94,7 +94,9 @@ class MqttClient:
     """One connection to the broker: publish JSON, subscribe with a handler per filter.
     Handlers run on paho's network thread; an exception in one is logged, never fatal.
     After a lost connection paho connects again by itself; the subscriptions are renewed
-    then (the broker forgets them with the clean session)."""
+    then (the broker forgets them with the clean session) and `on_reconnect` runs, on
+    paho's thread (what was said while the connection was down is lost: QoS 0);
+    `on_disconnect` runs when the connection is lost."""
 
     def __init__(self, settings: MqttSettings, will: Will | None = None) -> None:
         self.settings = settings
@@ -102,6 +104,9 @@ class MqttClient:
         self._connected = threading.Event()
         self._refused: str | None = None
         self._subscriptions: dict[str, int] = {}  # topic filter -> QoS
+        self.on_reconnect: Callable[[], None] | None = None
+        self.on_disconnect: Callable[[], None] | None = None
+        self._closing = False
         if settings.username is not None:
             self._client.username_pw_set(settings.username, settings.password)
         if settings.tls:
@@ -114,6 +119,7 @@ class MqttClient:
         if will is not None:
             self._client.will_set(will.topic, json.dumps(will.payload), will.qos, will.retain)
         self._client.on_connect = self._on_connect
+        self._client.on_disconnect = self._on_disconnect
 
     def _on_connect(self, _c: Any, _u: Any, _f: Any, reason: ReasonCode, _p: Any) -> None:
         if reason.is_failure:
@@ -121,7 +127,17 @@ class MqttClient:
         else:
             for topic_filter, qos in self._subscriptions.items():
                 self._client.subscribe(topic_filter, qos)
+            if self._connected.is_set():
+                log.warning("connected again to %s", self.settings.safe_url)
+                if self.on_reconnect is not None:
+                    self.on_reconnect()
         self._connected.set()
+
+    def _on_disconnect(self, _c: Any, _u: Any, _f: Any, reason: ReasonCode, _p: Any) -> None:
+        if not self._closing:
+            log.warning("lost the connection to %s: %s", self.settings.safe_url, reason)
+            if self.on_disconnect is not None:
+                self.on_disconnect()
 
     def connect(self, timeout_s: float = 10.0) -> None:
         """Connect and wait for the broker's answer; ConnectionError naming the broker
@@ -152,8 +168,11 @@ class MqttClient:
     def publish(
         self, topic: str, payload: Mapping[str, Any], qos: int = 0, retain: bool = False
     ) -> None:
-        self._client.publish(topic, json.dumps(payload), qos, retain)
+        info = self._client.publish(topic, json.dumps(payload), qos, retain)
+        if info.rc != paho.MQTT_ERR_SUCCESS:
+            log.warning("not sent on %s: %s", topic, paho.error_string(info.rc))
 
     def close(self) -> None:
+        self._closing = True
         self._client.disconnect()
         self._client.loop_stop()

@@ -298,24 +298,50 @@ class StationType:
 
 
 @dataclass(frozen=True)
+class VdaIdentity:
+    """A unit's VDA 5050 vehicle, when it is a real one: how its topics name it."""
+
+    manufacturer: str
+    serial_number: str
+
+    @classmethod
+    def from_json(cls, obj: Json) -> VdaIdentity:
+        return cls(obj["manufacturer"], obj["serial_number"])
+
+    def to_json(self) -> Json:
+        return {"manufacturer": self.manufacturer, "serial_number": self.serial_number}
+
+
+@dataclass(frozen=True)
 class EquipmentUnit:
     id: str
     equipment_type: str
     location: Cell
     extra: Json = field(default_factory=dict)
+    vda5050: VdaIdentity | None = None
 
-    KEYS = frozenset({"id", "equipment_type", "location"})
+    KEYS = frozenset({"id", "equipment_type", "location", "vda5050"})
 
     @classmethod
     def from_json(cls, obj: Json) -> EquipmentUnit:
-        return cls(obj["id"], obj["equipment_type"], _cell(obj["location"]), _extra(obj, cls.KEYS))
+        identity = VdaIdentity.from_json(obj["vda5050"]) if obj.get("vda5050") else None
+        return cls(
+            obj["id"],
+            obj["equipment_type"],
+            _cell(obj["location"]),
+            _extra(obj, cls.KEYS),
+            identity,
+        )
 
     def to_json(self) -> Json:
-        return {
+        out: Json = {
             "id": self.id,
             "equipment_type": self.equipment_type,
             "location": list(self.location),
-        } | self.extra
+        }
+        if self.vda5050 is not None:
+            out["vda5050"] = self.vda5050.to_json()
+        return out | self.extra
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from lmas_kg.knowledge.case import EQUIPMENT_KINDS
 from lmas_kg.knowledge.violations import Violation, pointer
 
 ID_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_.-]*$")
+VDA_NAME = re.compile(r"[A-Za-z0-9_.:\-]+")  # a VDA 5050 topic level
 
 Path = tuple[str | int, ...]
 
@@ -374,7 +375,21 @@ def _equipment_units(c: _Checker, content: Any) -> None:
             c.cell(obj["location"], (i, "location"), f"'location' of {what}")
         else:
             c.add((i, "location"), "required", f"{what} is missing the required field 'location'.")
+        if c.field(obj, "vda5050", "object", (i,), what, required=False):
+            _vda_identity(c, obj["vda5050"], (i, "vda5050"), f"'vda5050' of {what}")
     c.unique_ids(ids, "equipment unit")
+
+
+def _vda_identity(c: _Checker, obj: dict[str, Any], path: Path, what: str) -> None:
+    """Both names are topic levels, so only VDA 5050's characters (its section 6.3)."""
+    for key in ("manufacturer", "serial_number"):
+        if c.field(obj, key, "str", path, what, required=True) and not VDA_NAME.fullmatch(obj[key]):
+            c.add(
+                (*path, key),
+                "vda5050-name",
+                f"{key!r} of {what} is {obj[key]!r}; a VDA 5050 topic level has only "
+                "letters, digits, '_', '.', ':' and '-'.",
+            )
 
 
 def _cancelled_assemblies(

@@ -8,6 +8,7 @@ is accepted is written in one transaction.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import re
 import threading
@@ -27,6 +28,7 @@ from lmas_kg.knowledge.validation import (
     check_added_orders,
     check_case,
     check_case_dir,
+    prepare_added_orders,
 )
 from lmas_kg.knowledge.violations import InvalidInput, Violation
 
@@ -80,6 +82,14 @@ def export_case(store: KnowledgeStore, out_dir: Path | str) -> Case:
     case = read_case(store)
     case.write(Path(out_dir))
     return case
+
+
+def prepare_orders(store: KnowledgeStore) -> None:
+    """Ready `submit_orders` for the stored case (read, and mapped without its orders, both
+    memoised), so that its first order is accepted as fast as the next ones; nothing when
+    no case is stored."""
+    with contextlib.suppress(LookupError):
+        prepare_added_orders(read_case(store))
 
 
 def submit_orders(store: KnowledgeStore, customer_order: Any) -> list[AssemblyInstance]:

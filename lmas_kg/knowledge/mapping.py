@@ -46,6 +46,7 @@ from lmas_kg.knowledge.case import (
     PartType,
     ShopFloor,
     StationType,
+    VdaIdentity,
 )
 from lmas_kg.knowledge.resources import query
 from lmas_kg.knowledge.violations import pointer
@@ -430,6 +431,10 @@ def _equipment_unit(
     )
     cell = b.cell(*u.location, shop_floor, (file, pointer(i, "location")))
     b.value(s, f("initialLocation"), cell, file, i, "location")
+    if u.vda5050 is not None:
+        vda = u.vda5050
+        b.value(s, f("vdaManufacturer"), vda.manufacturer, file, i, "vda5050", "manufacturer")
+        b.value(s, f("vdaSerialNumber"), vda.serial_number, file, i, "vda5050", "serial_number")
     b.extra(s, u.extra)
 
 
@@ -684,7 +689,13 @@ def read_graph(run: Any, name: str) -> Case:
     ]
 
     units = [
-        EquipmentUnit(r["id"], r["equipmentType"], (r["row"], r["col"]), _extra(r["extra"]))
+        EquipmentUnit(
+            r["id"],
+            r["equipmentType"],
+            (r["row"], r["col"]),
+            _extra(r["extra"]),
+            VdaIdentity(r["manufacturer"], r["serialNumber"]) if r["manufacturer"] else None,
+        )
         for r in _rows(run, "equipment_units")
     ]
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import itertools
 import re
 import threading
 import time
@@ -29,22 +30,60 @@ Object = ox.NamedNode | ox.BlankNode | ox.Literal | ox.Triple
 
 
 _DECLARES = re.compile(r"\s*(PREFIX|BASE)\b", re.IGNORECASE)
-_NAMED_GRAPH = re.compile(r"\bGRAPH\s*<([^>]*)>", re.IGNORECASE)
-# a write naming its graphs otherwise, or all of them: it may touch any graph
+# a write naming its graphs otherwise than by IRI, or all of them: it may touch any graph
 _ANY_GRAPH = re.compile(r"\bGRAPH(?!\s*<)|\b(ALL|DEFAULT|NAMED|WITH|USING|LOAD)\b", re.IGNORECASE)
-
-
+_KNOWLEDGE = f"<{ns.KNOWLEDGE_GRAPH}>"
 _IRI = re.compile(r"<[^<>\s]*>")
-_STRING = re.compile(r'"(?:[^"\\]|\\.)*"|\'(?:[^\'\\]|\\.)*\'')
+_STRING_OR_COMMENT = re.compile(r'"(?:[^"\\]|\\.)*"|\'(?:[^\'\\]|\\.)*\'|#[^\n]*')
+_WHERE = re.compile(r"\b(DELETE\s+)?WHERE\s*\{", re.IGNORECASE)
+_BRACE = re.compile(r"[{}]")
 
 
 def _may_touch_knowledge(sparql: str) -> bool:
-    """Whether an update may write the knowledge graph: it names it, or names its graphs in
-    a way not read here (outside its IRIs and strings). One naming only other graphs
-    explicitly (`GRAPH <iri>`), or none (the default graph), cannot."""
-    if ns.KNOWLEDGE_GRAPH in _NAMED_GRAPH.findall(sparql):
-        return True
-    return bool(_ANY_GRAPH.search(_IRI.sub("<>", _STRING.sub('""', sparql))))
+    """Whether an update may write the knowledge graph: what it writes names it, or names
+    its graphs in a way not read here. What it only reads does not count (its `WHERE`
+    patterns): e.g. the holons of new orders, written to the execution graph from a pattern
+    that reads the knowledge graph. One writing only other graphs named by IRI, or none (the
+    default graph), cannot."""
+    # the knowledge graph as a variable (a graph named otherwise), every other IRI `<>`;
+    # then no strings and comments, whose text is no SPARQL (IRIs go first: `#` in them)
+    text = _IRI.sub("<>", sparql.replace(_KNOWLEDGE, "?knowledge"))
+    text = _STRING_OR_COMMENT.sub("", text)
+    if "WHERE" in text.upper():  # (a faster test than _WHERE's)
+        written = _without_patterns(text)
+        if written is None:
+            return True
+        text = written
+    return bool(_ANY_GRAPH.search(text))
+
+
+def _without_patterns(text: str) -> str | None:
+    """An update (without strings and comments) without the patterns it only reads: each
+    `WHERE { ... }` but `DELETE WHERE`'s, the quads it deletes; None when a pattern's braces
+    do not close."""
+    kept, pos = [], 0
+    while (m := _WHERE.search(text, pos)) is not None:
+        if m.group(1):  # DELETE WHERE: its pattern is what it writes
+            kept.append(text[pos : m.end()])
+            pos = m.end()
+            continue
+        end = _block_end(text, m.end() - 1)
+        if end is None:
+            return None
+        kept.append(text[pos : m.start()])
+        pos = end
+    kept.append(text[pos:])
+    return "".join(kept)
+
+
+def _block_end(text: str, opening: int) -> int | None:
+    """The index after the brace closing the one at `opening` (None if none does)."""
+    depth = 0
+    for m in _BRACE.finditer(text, opening):
+        depth += 1 if m.group(0) == "{" else -1
+        if depth == 0:
+            return m.end()
+    return None
 
 
 class StoreError(RuntimeError):
@@ -55,7 +94,12 @@ class _Changes:
     """How often and when the store was last written, shared by a store and its units of work
     (`KnowledgeStore.transaction` copies the store), with a condition to wait on."""
 
+    _ids = itertools.count(1)
+
     def __init__(self) -> None:
+        # unique for the process's life (an `id()` is reused once its object is gone: a new
+        # store would then find what was memoised for an old one)
+        self.id = next(_Changes._ids)
         self.version = 0
         self.knowledge_version = 0
         self.changed_at = time.time()
@@ -110,8 +154,8 @@ class KnowledgeStore:
 
     @property
     def changes_id(self) -> int:
-        """Which store the versions count (the same for its units of work)."""
-        return id(self._changes)
+        """Which store the versions count (the same for its units of work, never another's)."""
+        return self._changes.id
 
     @property
     def knowledge_version(self) -> int:

@@ -33,6 +33,7 @@ from lmas_kg.knowledge import json_shape, mapping
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import FILES, ORDERS_FILE, Case
 from lmas_kg.knowledge.mapping import MappedCase, map_case
+from lmas_kg.knowledge.query_files import compact
 from lmas_kg.knowledge.resources import knowledge_dir
 from lmas_kg.knowledge.violations import Violation
 
@@ -160,10 +161,19 @@ def _shifted(
     return out
 
 
+def prepare_added_orders(case: Case) -> None:
+    """Map `case` without its orders ahead of its first added order, which
+    `check_added_orders` then finds memoised (on h9 the mapping and its store take about
+    0.1 s, which the first order paid)."""
+    _mapped_without_orders(case)
+
+
 def _mapped_without_orders(case: Case) -> tuple[mapping.MappedCase, ox.Store]:
     files = case.to_json_files()
     orders = {**files[ORDERS_FILE], "orders": []}
-    key = json.dumps({**files, ORDERS_FILE: orders}, sort_keys=True)
+    # keys in the order `to_json_files` writes them, the same for every read of one content
+    # (sorted, the key took more than twice as long: 4 ms of an order's answer on h9)
+    key = json.dumps({**files, ORDERS_FILE: orders}, separators=(",", ":"), check_circular=False)
     return _map_without_orders(key)
 
 
@@ -213,10 +223,15 @@ def class_membership() -> tuple[ox.Triple, ...]:
 
 @cache
 def shapes_graph() -> rdflib.Graph:
-    """The SHACL shapes of `shapes/`, parsed once per process."""
+    """The SHACL shapes of `shapes/`, parsed once per process, their SPARQL made compact
+    (one line): pyshacl checks a query's text before each run with expressions whose time
+    grows with its lines times its length (7 ms of an order's 20 on h9, multi-line)."""
     graph = rdflib.Graph()
     for file in sorted(knowledge_dir("shapes").glob("*.ttl")):
         graph.parse(file, format="turtle")
+    for predicate in (SH.select, SH.ask):
+        for node, text in list(graph.subject_objects(predicate)):
+            graph.set((node, predicate, rdflib.Literal(compact(str(text)))))
     return graph
 
 

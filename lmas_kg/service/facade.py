@@ -34,7 +34,9 @@ from typing import Any
 from lmas_kg.knowledge.sparql_endpoint import SparqlEndpoint
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.schedule import Schedule
+from lmas_kg.service import heap
 from lmas_kg.service.config import ServiceConfig
+from lmas_kg.service.devices import devices_for
 from lmas_kg.service.equipment import Equipment
 from lmas_kg.service.execution import ExecutionControl
 from lmas_kg.service.floor_view import FloorView
@@ -61,7 +63,9 @@ class Service:
         self.store = store
         self.config = config or ServiceConfig()
         self.sparql = SparqlEndpoint(store, self.config.sparql)
-        self.simulation = Simulation(store, functools.partial(save_simulation_state, store))
+        devices = devices_for(self.config.devices, self.config.mqtt_url, self.config.device_speed)
+        on_change = functools.partial(save_simulation_state, store)
+        self.simulation = Simulation(store, on_change, devices)
         self.simulation.disruption_options = {
             "replan_limit_s": min(10.0, self.config.plan_time_limit_s),
             "threads": self.config.plan_threads,
@@ -101,6 +105,9 @@ class Service:
         """Resume what a previous process left running, then start the planning worker (a
         job the previous process left is then planned live into the resumed execution)."""
         self._execution.resume()
+        self._orders.prepare()
+        if self.config.settle_heap:
+            heap.settle()
         self._planner.start()
 
     def close(self) -> None:

@@ -25,6 +25,7 @@ from lmas_kg.service.errors import Conflict, NotFound, ServiceError
 
 if TYPE_CHECKING:
     from lmas_kg.disruption import Decision, SwitchMechanism
+    from lmas_kg.service.devices import FleetDevices
     from lmas_kg.simulation.engine import Execution
 
 log = logging.getLogger(__name__)
@@ -39,8 +40,14 @@ class Simulation:
     command or a read never sees the holons half-way through an event.
     """
 
-    def __init__(self, store: KnowledgeStore, on_change: Callable[[dict[str, Any]], None]) -> None:
+    def __init__(
+        self,
+        store: KnowledgeStore,
+        on_change: Callable[[dict[str, Any]], None],
+        devices: FleetDevices | None = None,
+    ) -> None:
         self.store = store
+        self.devices = devices  # the vehicles in place of the simulation's world, when set
         self.lock = threading.RLock()
         self.execution: Execution | None = None
         self.plan: Schedule | None = None
@@ -74,8 +81,14 @@ class Simulation:
                 case = loading.read_case(self.store)
             except LookupError:
                 raise Conflict("no-case", "No case is loaded.") from None
-            self.execution = Execution(self.store, case)
+            if self.devices is None:
+                self.execution = Execution(self.store, case)
+            else:
+                world = self.devices.world(case, plan)
+                self.execution = Execution(self.store, case, speed=self.devices.speed, world=world)
             self.plan = plan
+            if self.devices is not None:  # a vehicle may report a failure itself
+                self._smh(self.execution)
         return self.execution
 
     # -- commands ---------------------------------------------------------------------
@@ -86,6 +99,8 @@ class Simulation:
             ex = self._ensure()
             ex.start()
             self.speed = speed if speed and speed > 0 else None
+            if self.devices is not None:  # the vehicles run at their own pace
+                self.speed = self.devices.speed
             if ex.finished:
                 self.state = "finished"
             else:
@@ -114,6 +129,8 @@ class Simulation:
         with self.lock:
             if self.execution is not None:
                 self.execution.reset()
+            if self.devices is not None:
+                self.devices.close()
             self.store.clear_graph(ns.EXECUTION_GRAPH)
             self.execution = None
             self.plan = None
@@ -156,6 +173,8 @@ class Simulation:
         """Stop the runner for good (the process is closing). The recorded control state
         stays as it is, so that the next process resumes the execution."""
         self._halt()
+        if self.devices is not None:
+            self.devices.close()
 
     @contextlib.contextmanager
     def held(self) -> Iterator[None]:

@@ -71,6 +71,11 @@ class Orders:
             self._accept(job)
             return job, False
 
+    def prepare(self) -> None:
+        """Ready the check of an order for the case stored (a restart's first order is
+        then answered as fast as the next ones)."""
+        loading.prepare_orders(self._store)
+
     def plan_now(self, mode: str | None = None) -> Job:
         """Queue a planning job for the orders the knowledge graph holds (R29); `mode`: the
         live mode it needs (default the orders')."""

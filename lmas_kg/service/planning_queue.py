@@ -16,6 +16,7 @@ from typing import Any
 from lmas_kg.knowledge import loading
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.planning.progress import Progress
+from lmas_kg.service import heap
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.equipment_changes import initial_state
 from lmas_kg.service.jobs import Job, JobRegistry, timestamp
@@ -53,6 +54,7 @@ class PlanningQueue:
         self._queue: queue.Queue[str | None] = queue.Queue()  # job ids; None: stop
         self._worker: threading.Thread | None = None
         self._planning = threading.Lock()  # held while a batch is planned (`exclusive`)
+        self._settled = False  # the heap, after the first plan (heap.settle)
 
     def exclusive(self) -> threading.Lock:
         """Held, no batch is being planned: an order change waits for the one planning
@@ -164,6 +166,9 @@ class PlanningQueue:
             if live.plan is not None:
                 result["makespan_s"] = live.plan.makespan_s
         record.finish(schedule)
+        if self._config.settle_heap and not self._settled:  # before the job shows done
+            heap.settle()
+            self._settled = True
         history = record.to_json()
         finished = timestamp()
         note = None

@@ -11,6 +11,7 @@ from lmas_kg.knowledge import loading
 from lmas_kg.knowledge.case import FILES, Case
 from lmas_kg.knowledge.store import KnowledgeStore
 from lmas_kg.knowledge.violations import InvalidInput, Violation
+from lmas_kg.service import heap
 from lmas_kg.service.config import ServiceConfig
 from lmas_kg.service.errors import Conflict, NotFound
 from lmas_kg.service.live_simulation import Simulation
@@ -106,6 +107,9 @@ class SystemKnowledge:
                 unit.update(simulation_update(IDLE_SIMULATION))
             self.generation += 1
             self._simulation.reset()
+        loading.prepare_orders(self._store)  # the first order is answered as fast as the next
+        if self._config.settle_heap:
+            heap.settle()
         return knowledge_summary(case)
 
     def _refuse_during_a_run(self) -> None:

@@ -12,7 +12,7 @@ import pytest
 from lmas_kg.devices.mqtt import MqttSettings
 from lmas_kg.devices.vda5050 import actions as act
 from lmas_kg.devices.vda5050.floor_map import RESOURCE_AREA, FloorMap
-from lmas_kg.devices.vda5050.inbox import receive
+from lmas_kg.devices.vda5050.inbox import HeaderIds, receive
 from lmas_kg.devices.vda5050.messages import Headers, action, instant_actions, order
 from lmas_kg.devices.vda5050.parse import Connection
 from lmas_kg.devices.vda5050.schema import validate
@@ -144,6 +144,39 @@ def test_received_messages_are_read_and_bad_or_unknown_ones_logged_and_dropped(
     assert lines[1].startswith("ignored connection of LMAS/rt1_1: not JSON")
     assert lines[2].startswith("ignored connection of LMAS/rt1_1: $.connectionState: enum")
     assert "$.serialNumber" in lines[3] and "not a vehicle topic" in lines[4]
+
+
+_STATE_BODY = {
+    "orderId": "", "orderUpdateId": 0, "lastNodeId": "", "lastNodeSequenceId": 0,
+    "nodeStates": [], "edgeStates": [], "driving": False, "actionStates": [],
+    "batteryState": {"batteryCharge": 100.0, "charging": False},
+    "operatingMode": "AUTOMATIC", "errors": [],
+    "safetyState": {"eStop": "NONE", "fieldViolation": False},
+}  # fmt: skip
+
+
+def _state(header_id: int) -> bytes:
+    header = Headers(VEHICLE).header("state") | {"headerId": header_id}
+    return json.dumps(header | _STATE_BODY).encode()
+
+
+def test_a_state_not_newer_than_the_last_heard_is_dropped_until_the_vehicle_is_back(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    known, ids = {VEHICLE}, HeaderIds()
+    topic = "uagv/v2/LMAS/rt1_1/state"
+    assert receive(topic, _state(5), known, header_ids=ids) is not None
+    with caplog.at_level(logging.WARNING, logger="lmas_kg.devices.vda5050.inbox"):
+        assert receive(topic, _state(5), known, header_ids=ids) is None
+        assert receive(topic, _state(2), known, header_ids=ids) is None
+    assert receive(topic, _state(6), known, header_ids=ids) is not None
+    # a vehicle ONLINE again (restarted) counts from 0 again
+    assert receive("uagv/v2/LMAS/rt1_1/connection", _connection("rt1_1"), known, header_ids=ids)
+    assert receive(topic, _state(0), known, header_ids=ids) is not None
+    assert [r.getMessage() for r in caplog.records] == [
+        "ignored state of LMAS/rt1_1: $.headerId: not newer (5, the last one heard 5)",
+        "ignored state of LMAS/rt1_1: $.headerId: not newer (2, the last one heard 5)",
+    ]
 
 
 def test_broker_settings_take_secrets_from_the_environment_never_from_the_url() -> None:

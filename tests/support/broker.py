@@ -1,6 +1,6 @@
 """A real MQTT broker for the device tests: Debian's `mosquitto` (`make system-deps` installs
 it, as Java and Chromium) on a free loopback port, with a generated configuration in a
-temporary folder; stopped on leaving."""
+temporary folder; stopped on leaving, or restarted on the same port meanwhile."""
 
 from __future__ import annotations
 
@@ -21,11 +21,33 @@ from support.server import free_port
 MOSQUITTO = shutil.which("mosquitto") or shutil.which("mosquitto", path="/usr/sbin:/sbin")
 
 
-@dataclass(frozen=True)
+@dataclass
 class Broker:
     host: str
     port: int
     folder: Path
+    process: subprocess.Popen[bytes] | None = None
+
+    def stop(self) -> None:
+        if self.process is not None:
+            self.process.terminate()
+            self.process.wait(timeout=10)
+            self.process = None
+
+    def start(self) -> None:
+        """Mosquitto on this broker's port with its configuration (no persistence: a
+        restarted broker knows no session, subscription or retained message)."""
+        self.process = subprocess.Popen(
+            [MOSQUITTO or "mosquitto", "-c", str(self.folder / "mosquitto.conf")],
+            stderr=subprocess.DEVNULL,
+        )
+        _wait_listening(self.port, self.process, self.folder)
+
+    def restart(self, down_s: float = 0.5) -> None:
+        """Stop the broker, leave it down `down_s` real seconds, start it again."""
+        self.stop()
+        time.sleep(down_s)
+        self.start()
 
     @property
     def url(self) -> str:
@@ -68,10 +90,9 @@ def mosquitto(
         f"user {getpass.getuser()}\n" + extra,  # as root, stay root: the files here are ours
         encoding="utf-8",
     )
-    process = subprocess.Popen([MOSQUITTO, "-c", str(conf)], stderr=subprocess.DEVNULL)
+    broker = Broker("127.0.0.1", port, folder)
     try:
-        _wait_listening(port, process, folder)
-        yield Broker("127.0.0.1", port, folder)
+        broker.start()
+        yield broker
     finally:
-        process.terminate()
-        process.wait(timeout=10)
+        broker.stop()

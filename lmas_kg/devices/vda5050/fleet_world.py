@@ -17,6 +17,13 @@ waits for them (never past the clock's next event) and stamps each with the simu
 of its arrival, so the holons' guarded updates run on their own thread as they do with the
 simulation. A vehicle's FATAL error, a FAILED action, or its connection OFFLINE or
 CONNECTIONBROKEN is a unit failure: recorded in `failures` and handed to `on_failure`.
+
+A lost broker connection loses what was said meanwhile (QoS 0). Once master control is
+connected again, and whenever a vehicle announces itself ONLINE during the run, it sends
+that vehicle a `stateRequest`; the answer (the state listing that request's actionId)
+tells what happened meanwhile, and an order the vehicle never got is sent again, so
+nothing is lost or done twice. A state listing an actionId master control never sent is
+logged and that action state ignored.
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ import queue
 import socket
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from datetime import datetime
 from functools import partial
 from typing import Any, Protocol
 
@@ -55,11 +63,19 @@ from lmas_kg.planning.schedule import Schedule
 
 log = logging.getLogger(__name__)
 WAIT_S = 0.25  # real seconds the pump waits at most before it lets the clock look again
+WILL_GRACE_S = 0.5  # real seconds a CONNECTIONBROKEN waits: is the broker going down?
 SILENCE_S = 60.0  # real seconds without a message while orders are open: the fleet is gone
 
 
 class DeviceError(RuntimeError):
     """The fleet did not do what was asked (no answer, a refused order)."""
+
+
+@dataclass(frozen=True)
+class LinkChange:
+    """Queued in the inbox when master control's broker connection was lost or came back."""
+
+    up: bool
 
 
 class PacedClock(Protocol):
@@ -88,8 +104,11 @@ class VdaFleet:
         self.ids = vehicle_ids(case, manufacturer)  # unit id -> vehicle
         self.unit_of = {v: u for u, v in self.ids.items()}
         self.headers = {u: messages.Headers(v) for u, v in self.ids.items()}
-        self.inbox: queue.Queue[Received] = queue.Queue()
+        self.inbox: queue.Queue[Received | LinkChange] = queue.Queue()
+        self.sent_actions: dict[str, set[str]] = {u: set() for u in self.ids}  # unit id -> ids
         self.client = MqttClient(settings)
+        self.client.on_reconnect = lambda: self.inbox.put(LinkChange(up=True))
+        self.client.on_disconnect = lambda: self.inbox.put(LinkChange(up=False))
         self.link = MasterLink(self.client, frozenset(self.ids.values()), self.inbox.put, interface)
 
     def connect(self, timeout_s: float = 30.0) -> None:
@@ -112,6 +131,8 @@ class VdaFleet:
                 raise ConnectionError(
                     f"no state or factsheet from {', '.join(missing)} in {timeout_s:g} s"
                 ) from None
+            if isinstance(message, LinkChange):
+                continue
             unit = self.unit_of[message.vehicle]
             if isinstance(message, VehicleState):
                 heard.add(unit)
@@ -133,10 +154,13 @@ class VdaFleet:
 
     def order(self, unit: str, payload: messages.Json) -> None:
         self.link.send(self.ids[unit], "order", payload)
+        steps = payload["nodes"] + payload["edges"]
+        self.sent_actions[unit].update(a["actionId"] for x in steps for a in x["actions"])
 
     def instant(self, unit: str, actions: list[messages.Json]) -> None:
         payload = messages.instant_actions(self.headers[unit], actions)
         self.link.send(self.ids[unit], "instantActions", payload)
+        self.sent_actions[unit].update(a["actionId"] for a in actions)
 
     def close(self) -> None:
         self.client.close()
@@ -169,6 +193,9 @@ class Job:
     nominal_s: float = 0.0
     cancelled: bool = False
     shared: bool = False  # one unit's part of its station's setup, operation or dissolving
+    route: tuple[list[messages.RouteNode], list[messages.RouteEdge]] = field(
+        default_factory=lambda: ([], [])
+    )
 
     @property
     def action_ids(self) -> list[str]:
@@ -224,6 +251,10 @@ class FleetWorld(FloorAccount):
         self.halted: set[str] = set()
         self.failures: list[UnitFailure] = []
         self.overruns: list[Overrun] = []
+        self.delivery_s: list[float] = []  # real s from an order's last state to its event
+        self._resync: dict[str, tuple[str, str]] = {}  # unit -> (stateRequest id, order open)
+        self._broken: dict[str, float] = {}  # unit -> real time its CONNECTIONBROKEN came
+        self._unknown: set[str] = set()  # action ids already logged as unknown
         self._orders = 0
         self._armed = False
         self._heard = time.monotonic()
@@ -245,7 +276,6 @@ class FleetWorld(FloorAccount):
         self._arm()
 
     def _send(self, job: Job) -> None:
-        unit = local_id(job.unit)
         self._orders += 1
         job.order_id = f"{job.kind}-{self._orders}"
         for i, a in enumerate(job.start_actions + job.end_actions):
@@ -260,8 +290,13 @@ class FleetWorld(FloorAccount):
         job.sent_at = self.now
         travel = sum(e.length_m for e in edges) / self.speed_of(job.unit)
         job.nominal_s = travel + job.action_s
+        job.route = (nodes, edges)
+        self._publish_order(job)
+
+    def _publish_order(self, job: Job) -> None:
+        unit = local_id(job.unit)
         headers = self.fleet.headers[unit]
-        self.fleet.order(unit, messages.order(headers, job.order_id, 0, nodes, edges))
+        self.fleet.order(unit, messages.order(headers, job.order_id, 0, *job.route))
 
     def _action(self, kind: str, duration_s: float | None = None, **params: str) -> messages.Json:
         values: dict[str, messages.ParameterValue] = dict(params)
@@ -448,7 +483,7 @@ class FleetWorld(FloorAccount):
     # -- reports in, on the execution's thread ---------------------------------
 
     def _open(self) -> bool:
-        return any(self.queues.values())
+        return any(self.queues.values()) or bool(self._broken)
 
     def _arm(self) -> None:
         if not self._armed:
@@ -464,7 +499,7 @@ class FleetWorld(FloorAccount):
         limit = math.inf if nxt is None else nxt
         wait = min(WAIT_S, max(0.0, self._wall_at(limit) - time.perf_counter()))
         try:
-            first: Received | None = self.fleet.inbox.get(timeout=wait)
+            first: Received | LinkChange | None = self.fleet.inbox.get(timeout=wait)
         except queue.Empty:
             first = None
         self.clock.now = min(limit, max(self.now, self._sim_at(time.perf_counter())))
@@ -480,8 +515,17 @@ class FleetWorld(FloorAccount):
             raise DeviceError(
                 f"no message from the fleet for {SILENCE_S:g} s; waiting for {waiting}"
             )
+        self._broken_off()
         if self._open():
             self._arm()
+
+    def _broken_off(self) -> None:
+        """A CONNECTIONBROKEN not followed by our own connection's loss within
+        WILL_GRACE_S: the vehicle's connection broke, a unit failure."""
+        for unit, at in list(self._broken.items()):
+            if time.monotonic() - at > WILL_GRACE_S:
+                del self._broken[unit]
+                self._failed(unit, "connection CONNECTIONBROKEN")
 
     def _sim_at(self, wall: float) -> float:
         """The simulated time of a real moment: one anchor for the whole run, so the time
@@ -499,17 +543,76 @@ class FleetWorld(FloorAccount):
             return time.perf_counter() + WAIT_S
         return self._anchor[0] + (t - self._anchor[1]) / self.speed
 
-    def _handle(self, message: Received) -> None:
+    def _handle(self, message: Received | LinkChange) -> None:
+        if isinstance(message, LinkChange):
+            self._link_changed(message.up)
+            return
         unit = ns.instance_iri("equipment", self.fleet.unit_of[message.vehicle])
         if isinstance(message, Connection):
-            if message.lost:
+            if message.state == "CONNECTIONBROKEN":
+                self._broken.setdefault(unit, time.monotonic())
+            elif message.lost:
                 self._failed(unit, f"connection {message.state}")
+            else:  # back after a lost connection: what did it miss?
+                self._ask_state(unit)
         elif isinstance(message, VehicleState):
             self._state(unit, message)
+
+    def _link_changed(self, up: bool) -> None:
+        """Down: the last wills that just came are the broker's as it went down, not the
+        vehicles' failures. Up: ask every vehicle what happened meanwhile."""
+        if not up:
+            if self._broken:
+                log.warning(
+                    "ignored CONNECTIONBROKEN of %s: the broker went down",
+                    ", ".join(sorted(local_id(u) for u in self._broken)),
+                )
+            self._broken.clear()
+            return
+        for unit in self.cell:
+            self._ask_state(unit)
+
+    def _ask_state(self, unit: str) -> None:
+        """A `stateRequest`, remembering which order was open when it went out."""
+        if unit in self.halted:
+            return
+        self._orders += 1
+        request = f"resync-{self._orders}"
+        jobs = self.queues.get(unit)
+        self._resync[unit] = (request, jobs[0].order_id if jobs else "")
+        self.fleet.instant(local_id(unit), [messages.action(act.STATE_REQUEST, request)])
+
+    def _resend_missed(self, unit: str, s: VehicleState) -> None:
+        """The answer to our `stateRequest`: the order open when it went out was sent
+        before it, so a vehicle naming another order never got ours: send it again."""
+        request, open_order = self._resync.get(unit, ("", ""))
+        if not request or s.action_status(request) is None:
+            return
+        del self._resync[unit]
+        jobs = self.queues.get(unit)
+        if open_order and jobs and jobs[0].order_id == open_order and s.order_id != open_order:
+            log.warning("%s missed order %s: sent again", local_id(unit), open_order)
+            self._publish_order(jobs[0])
+
+    def _ignore_unknown_actions(self, unit: str, s: VehicleState) -> VehicleState:
+        """The state without action states master control never asked for (each logged
+        once: a vehicle repeats its action states in every state)."""
+        sent = self.fleet.sent_actions[local_id(unit)]
+        logged = sent | self._unknown
+        unknown = [a for a in s.actions if a.action_id not in logged]
+        self._unknown.update(a.action_id for a in unknown)
+        for a in unknown:
+            log.warning(
+                "ignored an action state of %s/%s: $.actionStates[].actionId: unknown %r",
+                s.vehicle.manufacturer, s.vehicle.serial_number, a.action_id,
+            )  # fmt: skip
+        return replace(s, actions=tuple(a for a in s.actions if a.action_id in sent))
 
     def _state(self, unit: str, s: VehicleState) -> None:
         if unit in self.halted:
             return
+        s = self._ignore_unknown_actions(unit, s)
+        self._resend_missed(unit, s)
         if s.fatal:
             why = "; ".join(e.description or e.error_type for e in s.errors if e.level == "FATAL")
             self._failed(unit, f"FATAL error: {why}")
@@ -535,6 +638,9 @@ class FleetWorld(FloorAccount):
         if not job.cancelled:
             observed = self.now - job.sent_at
             self.overruns.append(Overrun(job.kind, local_id(unit), job.nominal_s, observed))
+            sent_at = _epoch_s(s.timestamp)
+            if sent_at is not None:
+                self.delivery_s.append(time.time() - sent_at)
             job.done()
 
     def _refused(self, unit: str, s: VehicleState, job: Job | None) -> None:
@@ -559,6 +665,15 @@ class FleetWorld(FloorAccount):
         self.halt_unit(unit)
         if self.on_failure is not None:
             self.on_failure(unit, why)
+
+
+def _epoch_s(timestamp: str) -> float | None:
+    """A header's timestamp (`2026-12-22T04:18:18.123Z`) in seconds since the epoch (None
+    when it is not one: the figure is left out, the run goes on)."""
+    try:
+        return datetime.fromisoformat(timestamp.replace("Z", "+00:00")).timestamp()
+    except ValueError:
+        return None
 
 
 def _nothing() -> None:

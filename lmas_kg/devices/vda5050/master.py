@@ -1,6 +1,6 @@
 """Master control's end of the broker: what it sends is checked against the schema first
 (a failure is our bug: ValueError), what the known vehicles send arrives read
-(`inbox.receive`), anything else is logged and dropped there."""
+(`inbox.receive`, stale states dropped), anything else is logged and dropped there."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from collections.abc import Callable, Container
 from typing import Any
 
 from lmas_kg.devices.mqtt import MqttClient
-from lmas_kg.devices.vda5050.inbox import Received, receive
+from lmas_kg.devices.vda5050.inbox import HeaderIds, Received, receive
 from lmas_kg.devices.vda5050.schema import validate
 from lmas_kg.devices.vda5050.topics import (
     INTERFACE,
@@ -32,6 +32,7 @@ class MasterLink:
     ) -> None:
         self.client, self.known, self.interface = client, known, interface
         self._on_message = on_message
+        self._header_ids = HeaderIds()
 
     def listen(self) -> None:
         """Subscribe to every vehicle's `state`, `connection` and `factsheet`."""
@@ -42,7 +43,7 @@ class MasterLink:
 
     def hear(self, topic: str, raw: bytes) -> None:
         """One message from the broker: read and handed on, or logged and dropped."""
-        message = receive(topic, raw, self.known, self.interface)
+        message = receive(topic, raw, self.known, self.interface, self._header_ids)
         if message is not None:
             self._on_message(message)
 

@@ -59,6 +59,7 @@ class VehicleState:
     actions: tuple[ActionState, ...]
     errors: tuple[VehicleError, ...]
     position: Position | None
+    timestamp: str = ""  # the header's, when the vehicle sent it
 
     @property
     def fatal(self) -> bool:
@@ -74,6 +75,7 @@ def parse_state(payload: Json) -> VehicleState:
     return VehicleState(
         vehicle=_vehicle(payload),
         header_id=payload["headerId"],
+        timestamp=payload["timestamp"],
         order_id=payload["orderId"],
         order_update_id=payload["orderUpdateId"],
         last_node_id=payload["lastNodeId"],

@@ -4,10 +4,10 @@
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 from lmas_kg.devices.vda5050.schema import TOPICS
+from lmas_kg.knowledge.json_shape import VDA_NAME
 
 INTERFACE = "uagv"
 MAJOR_VERSION = "v2"
@@ -15,7 +15,7 @@ MASTER_TOPICS = ("order", "instantActions")  # published by master control
 VEHICLE_TOPICS = ("state", "connection", "factsheet", "visualization")  # by the vehicles
 
 # The characters section 6.3 allows in a serial number (and so in any level we build).
-_LEVEL = re.compile(r"[A-Za-z0-9_.:\-]+")
+_LEVEL = VDA_NAME
 
 
 @dataclass(frozen=True)

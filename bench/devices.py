@@ -1,0 +1,177 @@
+"""The holons over VDA 5050 at scale: a benchmark case's plan executed through a real
+Mosquitto by the fleet simulator, one vehicle per equipment unit, against the same plan
+executed by the in-process simulation.
+
+Per run: vehicles, orders, messages on the broker (a `#` subscriber counts them) and per
+real second of the run, the latency from a vehicle's `state` (its header timestamp) to the
+holon transition it causes (the moment `FleetWorld` hands the holons the event: p50, p95,
+max), the planned, executed and simulated completion, the drift, and the checker on the
+executed record (the rules on durations aside: every activity lasts its round trip
+longer, docs/devices.md).
+
+The case is generated as bench/execution_scale.py does (`lmas_kg.generator`, seed 0) and
+planned once (cached in `--cases-dir`); `--case tiny` takes tests/fixtures/execution_tiny
+and its schedule. Needs `mosquitto` (`make system-deps`): a broker is started on a free
+loopback port for the run.
+
+    .venv/bin/python bench/devices.py [--case h9] [--speed 100] [--plan-limit 30]
+        [--cases-dir DIR] [--out bench/results/devices.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from execution_scale import prepare  # noqa: E402
+
+from lmas_kg.knowledge.loading import load_case  # noqa: E402
+from lmas_kg.knowledge.store import KnowledgeStore  # noqa: E402
+from lmas_kg.planning.checker import check_schedule  # noqa: E402
+from lmas_kg.planning.schedule import Schedule  # noqa: E402
+from lmas_kg.service.run_case import run_schedule  # noqa: E402
+from support.broker import mosquitto  # noqa: E402
+from support.fleet_run import LATENCY_ONLY, execute  # noqa: E402
+from support.paths import TINY, TINY_SCHEDULE  # noqa: E402
+
+OUT = HERE.parent / "results" / "devices.md"
+
+
+def case_and_plan(name: str, folder: Path, plan_limit: float) -> tuple[Path, Path]:
+    if name == "tiny":
+        return TINY, TINY_SCHEDULE
+    return prepare(name, folder, plan_limit, threads=2)
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def measure(case_dir: Path, plan_file: Path, speed: float) -> dict[str, Any]:
+    """The plan over MQTT (a fresh broker), then simulated in process."""
+    schedule = Schedule.read(plan_file)
+    with tempfile.TemporaryDirectory() as tmp, mosquitto(Path(tmp)) as broker:
+        started = time.perf_counter()
+        record, world, recorder, case = execute(broker.url, case_dir, schedule, speed)
+        total_s = time.perf_counter() - started
+    store = KnowledgeStore()
+    simulated = run_schedule(store, load_case(store, case_dir), schedule)
+    violations = check_schedule(case, record.executed)
+    delivery_ms = [1000.0 * d for d in world.delivery_s]
+    messages = sum(recorder.count.values())
+    done = sum(1 for o in record.operations if o["end_s"] is not None)
+    return {
+        "case": record.case,
+        "speed": speed,
+        "vehicles": len(case.equipment),
+        "operations": len(schedule.operations),
+        "operations_done": done,
+        "orders": len(world.overruns),
+        "unit_failures": len(world.failures),
+        "messages": messages,
+        "messages_by_topic": dict(sorted(recorder.count.items())),
+        "run_wall_s": record.wall_time_s,
+        "total_wall_s": round(total_s, 2),
+        "messages_per_s": messages / record.wall_time_s if record.wall_time_s else None,
+        "state_to_transition_ms": {
+            "p50": percentile(delivery_ms, 0.50),
+            "p95": percentile(delivery_ms, 0.95),
+            "max": max(delivery_ms),
+            "mean": statistics.fmean(delivery_ms),
+        },
+        "planned_completion_s": record.planned_completion_s,
+        "executed_completion_s": record.executed_completion_s,
+        "simulated_completion_s": simulated.executed_completion_s,
+        "drift_s": record.drift_s,
+        "drift_pct": record.drift_pct,
+        "simulated_drift_s": simulated.drift_s,
+        "violations": len([v for v in violations if v.rule not in LATENCY_ONLY]),
+        "violated_rules": sorted({v.rule for v in violations if v.rule not in LATENCY_ONLY}),
+        "duration_violations": len([v for v in violations if v.rule in LATENCY_ONLY]),
+    }
+
+
+def report(r: dict[str, Any]) -> str:
+    lat = r["state_to_transition_ms"]
+    vs_sim = r["executed_completion_s"] - r["simulated_completion_s"]
+    ok = "valid" if r["violations"] == 0 else f"{r['violations']} violations"
+    if r["violations"]:
+        ok += f" ({', '.join(r['violated_rules'])})"
+    return "\n".join(
+        [
+            "# The holons over VDA 5050",
+            "",
+            f"Generated by `bench/devices.py --case {r['bench_case']} --speed {r['speed']:g}`: "
+            f"the case's plan ({_origin(r['bench_case'], r['plan_limit_s'])}) "
+            "executed by the holons through a real Mosquitto on the loopback with the fleet "
+            "simulator, one vehicle (own MQTT connection) per equipment unit, every message "
+            "checked against the VDA 5050 schemas; then the same plan in the in-process "
+            "simulation. Machine: 2 shared cores, broker, fleet and holons on it.",
+            "",
+            "| case | speed | vehicles | operations done | orders | messages | messages / s "
+            "| state → transition p50 / p95 / max [ms] | planned [s] | over MQTT [s] "
+            "| simulated [s] | drift | checker |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            f"| {r['case']} | {r['speed']:g}x | {r['vehicles']} | "
+            f"{r['operations_done']} / {r['operations']} | {r['orders']:,} | "
+            f"{r['messages']:,} | {r['messages_per_s']:,.0f} | "
+            f"{lat['p50']:.0f} / {lat['p95']:.0f} / {lat['max']:.0f} | "
+            f"{r['planned_completion_s']:,.1f} | {r['executed_completion_s']:,.1f} | "
+            f"{r['simulated_completion_s']:,.1f} | {vs_sim:,.1f} s ({r['drift_pct']:.1f} %) | "
+            f"{ok} |",
+            "",
+            f"Messages by topic: {r['messages_by_topic']}; the run took {r['run_wall_s']:.1f} s "
+            f"real ({r['total_wall_s']:.1f} s with connecting the fleet), "
+            f"{r['unit_failures']} unit failures. The latency is measured from the state's "
+            "header timestamp (the vehicle's clock, milliseconds) to the moment master "
+            "control hands the holons the event it completes (the clocks are the same "
+            "machine's). The drift is the round trips (docs/devices.md, Drift); the "
+            f"simulation runs the plan with drift {r['simulated_drift_s']:g} s. The checker "
+            f"leaves aside the rules on durations ({r['duration_violations']} findings: "
+            "every activity lasts its round trip longer).",
+            "",
+        ]
+    )
+
+
+def _origin(name: str, plan_limit: float) -> str:
+    if name == "tiny":
+        return "tests/fixtures/execution_tiny and its schedule"
+    return f"generator seed 0, planned once with a {plan_limit:g} s limit"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--case", default="h9", help="a benchmark case (l3, h9, h9x2, ...) or tiny")
+    ap.add_argument("--speed", type=float, default=100.0, help="simulated s per real second")
+    ap.add_argument("--plan-limit", type=float, default=30.0, help="the planner's limit [s]")
+    ap.add_argument("--cases-dir", help="where the cases and their plans are kept")
+    ap.add_argument("--out", default=str(OUT))
+    args = ap.parse_args(argv)
+    folder = Path(args.cases_dir or Path(tempfile.gettempdir()) / "lmas-execution-scale")
+    folder.mkdir(parents=True, exist_ok=True)
+    case_dir, plan_file = case_and_plan(args.case, folder, args.plan_limit)
+    figures = measure(case_dir, plan_file, args.speed)
+    figures |= {"bench_case": args.case, "plan_limit_s": args.plan_limit}
+    print(json.dumps(figures), flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report(figures), encoding="utf-8")
+    out.with_suffix(".json").write_text(json.dumps(figures, indent=1) + "\n", encoding="utf-8")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

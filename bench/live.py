@@ -19,8 +19,11 @@ construction: the runs' states part after the first arrival).
 
 Part 2 (`--service-case`, default h9): a real `lmas serve` on a temp store, the case planned
 and run paced; `--service-orders` orders are posted one after the other while it runs.
-Measured: how long `POST /orders` takes to answer (202) and how long from the POST until
-the job is done, i.e. the new plan is in force and every holon holds its new schedule.
+The server runs with its own defaults (live time limit, `auto` unless `--service-mode`);
+the client polls the job 10 times a second (a tighter loop is load on the server it
+measures). Measured: how long `POST /orders` takes to answer (202) and how long from the
+POST until the job is done, i.e. the new plan is in force and every holon holds its new
+schedule.
 
     .venv/bin/python bench/live.py                      # everything (about 20 min)
     .venv/bin/python bench/live.py --cases h3 --seeds 2 --service-orders 3   # a quick look
@@ -190,7 +193,7 @@ def part2(args: Any, work: Path) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         process, url = reliability.spawn_server(
             Path(tmp) / "store", plan_time_limit_s=args.plan_limit, plan_threads=args.threads,
-            live_time_limit_s=args.live_limit, live_mode=args.service_mode,
+            live_mode=args.service_mode,  # the service's own live time limit
         )  # fmt: skip
         try:
             return _post_orders(url, args, types, schedule)
@@ -220,7 +223,7 @@ def _post_orders(url: str, args: Any, types: list[str], schedule: Schedule) -> d
                 j = c.get(f"/jobs/{job}").json()
                 if j["status"] not in ("queued", "running"):
                     break
-                time.sleep(0.02)
+                time.sleep(0.1)  # a client polling 10 times a second
             in_force.append(time.perf_counter() - t0)
             if j["status"] != "done" or not j["result"].get("live"):
                 raise RuntimeError(f"order {i}: job {j['status']}: {j.get('error')}")
@@ -309,7 +312,7 @@ def markdown(rows: list[dict[str, Any]], service: dict[str, Any] | None, args: A
         out += [
             "",
             f"## The service ({service['case']}, paced at {service['speed']}x, "
-            f"{service['orders']} orders posted while it runs)",
+            f"{service['orders']} orders posted while it runs, the service's defaults)",
             "",
             "| figure | p50 | p95 | max |",
             "|---|---|---|---|",

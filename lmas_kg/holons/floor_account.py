@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from lmas_kg.holons.bus import Event
+from lmas_kg.holons.bus import Event, ProcessingDone
 from lmas_kg.holons.context import LocalSchedules
 from lmas_kg.knowledge import namespaces as ns
 from lmas_kg.knowledge.case import Case
@@ -122,6 +122,11 @@ class FloorAccount(ABC):
         self.in_motion.discard(m.unit)
         self.where[m.unit] = m.to_cell
         self.stations.setdefault(m.station, StationRecord()).members.append(m.unit)
+
+    def _processed(self, op: str) -> None:
+        """An operation ended: it leaves `running` and the holons hear it."""
+        self.running.pop(op, None)
+        self.publish(ProcessingDone(op))
 
     # -- what each adapter does its own way ------------------------------------
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 from lmas_kg.holons.bus import (
     EmptyTravelDone,
     MoveArrived,
-    ProcessingDone,
     SetupDone,
     TransportDone,
 )
@@ -53,10 +52,6 @@ class World(FloorAccount):
         self.where[o.sub] = o.cell  # an assembly is started at its first station
         end = self._end("processing", o.id, o.start, o.end)
         self.running[op] = (self.clock.at(end, self._processed, op), end)
-
-    def _processed(self, op: str) -> None:
-        self.running.pop(op, None)
-        self.publish(ProcessingDone(op))
 
     def hold(self, op: str) -> bool:
         """Suspend a running operation (pause); False if it is not running."""

@@ -51,7 +51,6 @@ from lmas_kg.devices.vda5050.topics import INTERFACE
 from lmas_kg.holons.bus import (
     EmptyTravelDone,
     MoveArrived,
-    ProcessingDone,
     SetupDone,
     TransportDone,
 )
@@ -341,10 +340,6 @@ class FleetWorld(FloorAccount):
             )  # fmt: skip
 
         self._on_members(o.station, "process", action, duration, lambda: self._processed(op))
-
-    def _processed(self, op: str) -> None:
-        self.running.pop(op, None)
-        self.publish(ProcessingDone(op))
 
     def hold(self, op: str) -> bool:
         if op not in self.running:

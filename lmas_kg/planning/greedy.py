@@ -157,6 +157,43 @@ def _best_standing(
     return best
 
 
+def _starts(
+    inst: Instance,
+    kinds: KindVectors,
+    standing: Standing,
+    formation: Callable[[str], Formation | None],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per station type, the earliest start on a standing station and on a new one
+    (`formation(type)`: when its units can be there, or a lower bound of it), as vectors."""
+    new = {}
+    for k in kinds.names:
+        if (fm := formation(k)) is not None:
+            new[k] = float(fm[0] + inst.setup[k])
+    return standing.starts(kinds), kinds.vector(new)
+
+
+def _soonest_option(
+    inst: Instance,
+    kinds: KindVectors,
+    stations: list[GStation],
+    standing: Standing,
+    op: Operation,
+    lower: np.ndarray,
+    reach: Callable[[Cell], tuple[Any, ...]],
+    on_new: Callable[[str], Option | None],
+) -> Option | None:
+    """The soonest way to do `op` now: on a standing station (`reach(cell)`: when its
+    assembly can be there) or a new one (`on_new(type)`), `soonest` of both."""
+    rel = inst.release[op.id]
+    return soonest(
+        kinds,
+        op.id,
+        lower,
+        lambda k: _best_standing(stations, standing.of(k), inst.p[op.id][k], rel, reach),
+        on_new,
+    )
+
+
 @dataclass
 class _Progress:
     """What a list scheduler has placed so far: per operation its station and start, per
@@ -399,22 +436,13 @@ def greedy(
 
     def starts(standing: Standing) -> tuple[np.ndarray, np.ndarray]:
         """Per type, no operation starts before these on a standing or a new station."""
-        new = {}
-        for k in kinds.names:
-            if (fm := formation(k)) is not None:
-                new[k] = float(fm[0] + inst.setup[k])
-        return standing.starts(kinds), kinds.vector(new)
+        return _starts(inst, kinds, standing, formation)
 
     def option_for(standing: Standing, op: Operation, lower: np.ndarray) -> Option | None:
         """The soonest way to do `op` now: on a standing station or a new one."""
         reach = functools.partial(arrival, op.assembly)
-        rel = inst.release[op.id]
-        return soonest(
-            kinds,
-            op.id,
-            lower,
-            lambda k: _best_standing(stations, standing.of(k), inst.p[op.id][k], rel, reach),
-            lambda k: new_station(op, k),
+        return _soonest_option(
+            inst, kinds, stations, standing, op, lower, reach, lambda k: new_station(op, k)
         )
 
     shape, ready = shapes(inst), Ready(inst, done)
@@ -617,22 +645,15 @@ def greedy_exact(
     def starts(standing: Standing) -> tuple[np.ndarray, np.ndarray]:
         """Per type, no operation starts before these on a standing or a new station (a
         new one: its units' free times, before any travel)."""
-        new = {}
-        for k in kinds.names:
-            if (fm := _take_units(prob.kind_by_id[k], inst.now, free_offers)) is not None:
-                new[k] = float(fm[0] + inst.setup[k])
-        return standing.starts(kinds), kinds.vector(new)
+        return _starts(
+            inst, kinds, standing, lambda k: _take_units(prob.kind_by_id[k], inst.now, free_offers)
+        )
 
     def option_for(standing: Standing, op: Operation, lower: np.ndarray) -> Option | None:
         """The soonest way to do `op` now: on a standing station or a new one."""
         reach = functools.partial(arrival, op.assembly, offers=pickups(op.assembly))
-        rel = inst.release[op.id]
-        return soonest(
-            kinds,
-            op.id,
-            lower,
-            lambda k: _best_standing(stations, standing.of(k), inst.p[op.id][k], rel, reach),
-            lambda k: new_station(op, k, reach),
+        return _soonest_option(
+            inst, kinds, stations, standing, op, lower, reach, lambda k: new_station(op, k, reach)
         )
 
     shape, ready = shapes(inst), Ready(inst, done)
